@@ -1,0 +1,386 @@
+"""
+# MUTAPP: multi-UAV target assignment and path planning
+
+```python
+from stapp_sb3 import mutapp_v0
+env = mutapp_v0.parallel_env(n_uavs=3, n_threats=2, sigma=0.1)
+```
+
+|                    |                                                        |
+|--------------------|--------------------------------------------------------|
+| Actions            | Continuous, `Box(-1, 1, (2,), float32)`                |
+| Parallel API       | Yes (AEC through `mutapp_v0.env`)                      |
+| Agents             | `agents = ["uav_0", ..., "uav_{n_uavs-1}"]`            |
+| Observation shape  | `(4 + 2 n_targets + 2 (n_uavs - 1) + 2 n_threats,)`    |
+| Observation values | `(-inf, inf)`, float32                                 |
+
+## Description
+The task of Qie et al., "Joint Optimization of Multi-UAV Target Assignment and Path Planning Based on Multi-Agent
+Reinforcement Learning" (IEEE Access 2019), as `shared/spec/mutapp.md` (v1) defines it. `n_uavs` UAVs (radius
+0.05) must cover `n_targets` targets (radius 0.10), one UAV per target, with the shortest total flight, while avoiding
+each other and `n_threats` threat areas (radius 0.15). The UAVs decide from locations only.
+
+## Action Space
+UAV i's action `a_i` is a velocity command (paper eq. 6): `v_i = max_speed * a_i`, scaled down so that
+`|v_i| <= max_speed` (the norm cap alone bounds the speed, so no component-wise clipping happens), then
+`p_i += v_i * dt + noise`, noise ~ N(0, action_noise^2) per axis drawn from the env's `np_random`.
+Actions of the wrong shape, a missing agent or a non-finite number raise `ValueError`.
+
+## Observation Space
+`[own velocity (2), own position (2), target positions relative to i (2 n_targets),
+other UAVs relative to i (2 (n_uavs - 1)), threat centres relative to i (2 n_threats)]`; entities in index order,
+other UAVs skipping i. The velocity is the last commanded (capped) velocity, zero after `reset`.
+
+## Rewards
+Per UAV, on the positions after the step's move (paper Algorithms 1-3):
+- `r1 = -sum_j min_i d(U_i, T_j)` (shared),
+- `r2_i = -sum_{j != i} max(0, 0.05 + 0.05 + sigma - d(U_i, U_j))`,
+- `r3_i = -sum_k max(0, 0.05 + 0.15 + sigma - d(U_i, D_k))`.
+`reward_mode="mixed"` gives `r1 + r2_i + r3_i`; `"global"` gives every UAV `r1 + sum_i (r2_i + r3_i)`.
+
+## Starting State
+A new random layout every episode from the env's seeded `np_random`, by rejection sampling in this order: threats in
+`[-0.8, 0.8]^2` (>= 0.35 apart), targets in `[-0.9, 0.9]^2` (>= 0.30 from threats, >= 0.20 apart), UAVs in
+`[-1, 1]^2` (>= 0.25 from threats, >= 0.20 apart, >= 0.15 from targets); then each target's heading, uniform, at
+`target_speed`. `reset(options={"scenario": entry})` takes an explicit layout instead: one entry of a
+`stapp-scenarios/1` file (a dict) or a `Layout`.
+Moving targets reflect off the border of `[-1, 1]^2`: a velocity component is turned inwards once the target is past
+the border on that axis. Threats are static.
+
+## Episode End
+- Termination (all agents) when every target is covered by a *distinct* UAV (UAV centre within the target radius).
+- Truncation after `max_steps` steps otherwise, with `infos[a]["TimeLimit.truncated"] = True`.
+Collisions are counted, never episode-ending. After the last step `env.agents` is empty.
+
+## Infos
+Every `infos[a]` of `step` holds: `r1`, `r2`, `r3` (UAV a's reward terms), `uav_collisions` and `threat_collisions`
+(UAV a's real collisions this step), `path_length` (UAV a's distance flown this episode), and the step's
+`agent_agent_collisions` (unordered pairs), `agent_threat_collisions`, `covered_by` (per target, the covering UAV
+or -1; one-to-one when the task is complete), `task_complete` and `TimeLimit.truncated`.
+`reset` infos hold `scenario_id`.
+
+## Arguments
+`n_uavs=3, n_targets=None (= n_uavs), n_threats=2, sigma=0.1, max_steps=50, target_speed=0.0, max_speed=1.0,
+dt=0.1, action_noise=0.0, reward_mode="mixed", render_mode=None, uav_radius=0.05, target_radius=0.10,
+threat_radius=0.15`. Invalid values raise `ValueError` naming the argument.
+
+## Version History
+- v0: first release (spec v1).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle, seeding
+from pettingzoo import ParallelEnv
+
+from stapp_sb3.envs.core import (
+    TARGET_RADIUS,
+    THREAT_RADIUS,
+    UAV_RADIUS,
+    cap_speed,
+    move_targets,
+    step_terms,
+)
+from stapp_sb3.envs.scenario import Layout, ScenarioError, parse_layout, random_layout
+
+REWARD_MODES = ("mixed", "global")
+
+
+def _check_count(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_number(name: str, value: Any, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    if value < 0 or (positive and value == 0):
+        raise ValueError(f"{name}: expected a {'positive' if positive else 'non-negative'} number, got {value!r}")
+    return float(value)
+
+
+class raw_env(ParallelEnv, EzPickle):
+    """The MUTAPP parallel environment; see the module docstring for the card."""
+
+    metadata = {"name": "mutapp_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(
+        self,
+        n_uavs: int = 3,
+        n_targets: int | None = None,
+        n_threats: int = 2,
+        sigma: float = 0.1,
+        max_steps: int = 50,
+        target_speed: float = 0.0,
+        max_speed: float = 1.0,
+        dt: float = 0.1,
+        action_noise: float = 0.0,
+        reward_mode: str = "mixed",
+        render_mode: str | None = None,
+        uav_radius: float = UAV_RADIUS,
+        target_radius: float = TARGET_RADIUS,
+        threat_radius: float = THREAT_RADIUS,
+    ) -> None:
+        EzPickle.__init__(
+            self,
+            n_uavs=n_uavs,
+            n_targets=n_targets,
+            n_threats=n_threats,
+            sigma=sigma,
+            max_steps=max_steps,
+            target_speed=target_speed,
+            max_speed=max_speed,
+            dt=dt,
+            action_noise=action_noise,
+            reward_mode=reward_mode,
+            render_mode=render_mode,
+            uav_radius=uav_radius,
+            target_radius=target_radius,
+            threat_radius=threat_radius,
+        )
+        self.n_uavs = _check_count("n_uavs", n_uavs, 1)
+        self.n_targets = self.n_uavs if n_targets is None else _check_count("n_targets", n_targets, 1)
+        if self.n_targets > self.n_uavs:
+            raise ValueError(f"n_targets: {self.n_targets} targets need at least as many UAVs, got n_uavs={n_uavs}")
+        self.n_threats = _check_count("n_threats", n_threats, 0)
+        self.sigma = _check_number("sigma", sigma)
+        self.max_steps = _check_count("max_steps", max_steps, 1)
+        self.target_speed = _check_number("target_speed", target_speed)
+        self.max_speed = _check_number("max_speed", max_speed, positive=True)
+        self.dt = _check_number("dt", dt, positive=True)
+        self.action_noise = _check_number("action_noise", action_noise)
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode: expected one of {REWARD_MODES}, got {reward_mode!r}")
+        self.reward_mode = reward_mode
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: expected None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.sizes = {
+            "agent": _check_number("uav_radius", uav_radius, positive=True),
+            "target": _check_number("target_radius", target_radius, positive=True),
+            "threat": _check_number("threat_radius", threat_radius, positive=True),
+        }
+
+        self.possible_agents = [f"uav_{i}" for i in range(self.n_uavs)]
+        self.agents: list[str] = []
+        obs_dim = 4 + 2 * self.n_targets + 2 * (self.n_uavs - 1) + 2 * self.n_threats
+        self.observation_spaces = {
+            agent: spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32) for agent in self.possible_agents
+        }
+        self.action_spaces = {
+            agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for agent in self.possible_agents
+        }
+        n_entities = self.n_targets + self.n_uavs + self.n_threats
+        self.state_space = spaces.Box(-np.inf, np.inf, shape=(2 * n_entities + 2 * self.n_uavs,), dtype=np.float32)
+        # Entities are stacked as [targets, UAVs, threats]; row i of _observed picks what UAV i sees, skipping itself.
+        uav_columns = self.n_targets + np.arange(self.n_uavs)
+        self._observed = np.array(
+            [
+                np.concatenate(
+                    [
+                        np.arange(self.n_targets),
+                        np.delete(uav_columns, i),
+                        self.n_targets + self.n_uavs + np.arange(self.n_threats),
+                    ]
+                )
+                for i in range(self.n_uavs)
+            ],
+            dtype=np.intp,
+        ).reshape(self.n_uavs, -1)
+        self._rows = np.arange(self.n_uavs)[:, None]
+        self._uav_slice = slice(self.n_targets, self.n_targets + self.n_uavs)
+        self._threat_slice = slice(self.n_targets + self.n_uavs, n_entities)
+
+        self.np_random, self.np_random_seed = seeding.np_random(None)
+        self._entities = np.zeros((n_entities, 2))
+        self._velocities = np.zeros((self.n_uavs, 2))
+        self._target_velocities = np.zeros((self.n_targets, 2))
+        self._path_length = np.zeros(self.n_uavs)
+        self._steps = 0
+        self._layout: Layout | None = None
+        self._trail: list[np.ndarray] = []
+        self._last_terms: Any = None
+        self._figure: Any = None
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    # Positions as views of the stacked entity array (copies are handed out by the public properties).
+    @property
+    def uav_positions(self) -> np.ndarray:
+        return self._entities[self._uav_slice].copy()
+
+    @property
+    def target_positions(self) -> np.ndarray:
+        return self._entities[: self.n_targets].copy()
+
+    @property
+    def threat_positions(self) -> np.ndarray:
+        return self._entities[self._threat_slice].copy()
+
+    @property
+    def target_velocities(self) -> np.ndarray:
+        return self._target_velocities.copy()
+
+    @property
+    def layout(self) -> Layout | None:
+        """The layout the current episode started from."""
+        return self._layout
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    def state(self) -> np.ndarray:
+        """Global state: all entity positions ([targets, UAVs, threats]) then the UAV velocities, float32."""
+        return np.concatenate([self._entities.ravel(), self._velocities.ravel()]).astype(np.float32)
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None:
+            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        options = options or {}
+        if options.get("scenario") is not None:
+            layout = self._check_layout(parse_layout(options["scenario"], "options['scenario']", self.sizes))
+        else:
+            layout = random_layout(
+                self.np_random, self.n_uavs, self.n_targets, self.n_threats, self.target_speed, self.sizes
+            )
+        self._layout = layout
+        self._entities = np.concatenate([layout.targets, layout.agents, layout.threats]).astype(np.float64)
+        self._target_velocities = np.array(layout.target_velocities, dtype=np.float64)
+        self._velocities = np.zeros((self.n_uavs, 2))
+        self._path_length = np.zeros(self.n_uavs)
+        self._steps = 0
+        self._last_terms = None
+        self.agents = self.possible_agents[:]
+        if self.render_mode is not None:
+            self._trail = [self._entities[self._uav_slice].copy()]
+        observations, _ = self._observe()
+        infos = {agent: {"scenario_id": layout.id} for agent in self.agents}
+        return dict(zip(self.agents, observations)), infos
+
+    def _check_layout(self, layout: Layout) -> Layout:
+        counts = {"agents": self.n_uavs, "targets": self.n_targets, "threats": self.n_threats}
+        for name, expected in counts.items():
+            got = len(getattr(layout, name))
+            if got != expected:
+                raise ScenarioError(f"options['scenario'].{name}: {got} entries, but this env has {expected}")
+        if layout.sizes != self.sizes:
+            raise ScenarioError(f"options['scenario'] sizes {layout.sizes} differ from this env's {self.sizes}")
+        return layout
+
+    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """Observations (n_uavs, obs_dim) and UAV-to-entity distances (n_uavs, n_entities)."""
+        uavs = self._entities[self._uav_slice]
+        delta = self._entities[None, :, :] - uavs[:, None, :]  # (n_uavs, n_entities, 2)
+        distances = np.sqrt(np.einsum("ijk,ijk->ij", delta, delta))
+        relative = delta[self._rows, self._observed].reshape(self.n_uavs, -1)
+        observations = np.concatenate([self._velocities, uavs, relative], axis=1).astype(np.float32)
+        return observations, distances
+
+    def _action_array(self, actions: dict[str, Any]) -> np.ndarray:
+        try:
+            stacked = np.array([actions[agent] for agent in self.agents], dtype=np.float64)
+        except KeyError as missing:
+            raise ValueError(f"actions: no action for agent {missing.args[0]!r}") from None
+        except (ValueError, TypeError) as error:
+            raise ValueError(f"actions: expected one array of shape (2,) per agent ({error})") from None
+        if stacked.shape != (len(self.agents), 2):
+            raise ValueError(f"actions: expected shape (2,) per agent, got {stacked.shape[1:]}")
+        if not np.isfinite(stacked).all():
+            bad = self.agents[int(np.flatnonzero(~np.isfinite(stacked).all(axis=1))[0])]
+            raise ValueError(f"actions[{bad!r}]: non-finite value")
+        return stacked
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        velocities = cap_speed(self._action_array(actions), self.max_speed)
+        displacement = velocities * self.dt
+        if self.action_noise > 0:
+            displacement = displacement + self.np_random.normal(0.0, self.action_noise, size=displacement.shape)
+        self._velocities = velocities
+        self._entities[self._uav_slice] += displacement
+        self._path_length += np.sqrt(np.einsum("ij,ij->i", displacement, displacement))
+        if self.target_speed > 0 or self._target_velocities.any():
+            targets, self._target_velocities = move_targets(
+                self._entities[: self.n_targets], self._target_velocities, self.dt
+            )
+            self._entities[: self.n_targets] = targets
+        self._steps += 1
+        if self.render_mode is not None:
+            self._trail.append(self._entities[self._uav_slice].copy())
+
+        observations, distances = self._observe()
+        terms = step_terms(
+            distances[:, : self.n_targets],
+            distances[:, self._uav_slice],
+            distances[:, self._threat_slice],
+            self.sigma,
+            self.sizes["agent"],
+            self.sizes["target"],
+            self.sizes["threat"],
+        )
+        self._last_terms = terms
+        penalties = terms.r2 + terms.r3
+        if self.reward_mode == "global":
+            rewards = np.full(self.n_uavs, terms.r1 + penalties.sum())
+        else:
+            rewards = terms.r1 + penalties
+        truncated = not terms.task_complete and self._steps >= self.max_steps
+        shared = {
+            "agent_agent_collisions": terms.agent_agent_collisions,
+            "agent_threat_collisions": terms.agent_threat_collisions,
+            "covered_by": terms.covered_by,
+            "task_complete": terms.task_complete,
+            "TimeLimit.truncated": truncated,
+        }
+        agents = self.agents
+        infos = {
+            agent: {"r1": terms.r1, "r2": r2, "r3": r3, "uav_collisions": n_uu, "threat_collisions": n_ud,
+                    "path_length": flown, **shared}
+            for agent, r2, r3, n_uu, n_ud, flown in zip(
+                agents,
+                terms.r2.tolist(),
+                terms.r3.tolist(),
+                terms.uav_collisions.tolist(),
+                terms.threat_collisions.tolist(),
+                self._path_length.tolist(),
+            )
+        }
+        step_result = (
+            dict(zip(agents, observations)),
+            dict(zip(agents, rewards.tolist())),
+            dict.fromkeys(agents, terms.task_complete),
+            dict.fromkeys(agents, truncated),
+            infos,
+        )
+        if terms.task_complete or truncated:
+            self.agents = []
+        return step_result
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        from stapp_sb3.envs.rendering import render_frame
+
+        self._figure, frame = render_frame(self, self._figure)
+        return frame
+
+    def close(self) -> None:
+        if self._figure is not None:
+            from stapp_sb3.envs.rendering import close_figure
+
+            close_figure(self._figure)
+            self._figure = None
