@@ -1,0 +1,120 @@
+"""One small interface for everything that flies the UAVs: observations of all UAVs in, actions out.
+
+SB3 models (TD3, DDPG), our MADDPG/MATD3, the classical planner and the random policy all satisfy it, so
+evaluation, recording and reproduction never branch on the kind of policy.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+# Which algorithm class loads a zip, by the module of the policy class recorded in SB3's "data" file.
+# TD3 loads DDPG's zips too (DDPG is TD3 configured); MADDPG loads MATD3's likewise.
+ALGORITHM_BY_POLICY_MODULE = {
+    "stable_baselines3.td3.policies": "stable_baselines3:TD3",
+    "stapp_sb3.maddpg.policies": "stapp_sb3.maddpg:MADDPG",
+}
+ALGORITHM_BY_PREFIX = {
+    "td3": "stable_baselines3:TD3",
+    "ddpg": "stable_baselines3:DDPG",
+    "maddpg": "stapp_sb3.maddpg:MADDPG",
+    "matd3": "stapp_sb3.maddpg:MATD3",
+}
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """``act`` maps the observations of all UAVs, (n_uavs, obs_dim) float32, to their actions (n_uavs, 2)."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Called at the start of every episode (stateless policies do nothing)."""
+
+    def act(self, observations: np.ndarray) -> np.ndarray: ...
+
+
+class RandomPolicy:
+    """Uniform random actions in ``[-1, 1]^2`` from its own seeded generator."""
+
+    def __init__(self, seed: int | None = 0) -> None:
+        self.name = "random"
+        self._seed = seed
+        self._np_random = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        return self._np_random.uniform(-1.0, 1.0, size=(observations.shape[0], 2)).astype(np.float32)
+
+
+class ModelPolicy:
+    """A trained model (anything with SB3's ``predict``), acting deterministically on the VecEnv row layout."""
+
+    def __init__(self, model: Any, name: str) -> None:
+        self.model = model
+        self.name = name
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        actions, _ = self.model.predict(observations, deterministic=True)
+        return actions
+
+
+def _import(qualified: str) -> Any:
+    module, _, attribute = qualified.partition(":")
+    return getattr(import_module(module), attribute)
+
+
+def algorithm_of(path: str | Path) -> Any:
+    """The algorithm class that loads an SB3 zip, read from the policy class it records."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+        module = data["policy_class"]["__module__"]
+    except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: not a Stable-Baselines3 model zip ({error})") from None
+    if module not in ALGORITHM_BY_POLICY_MODULE:
+        raise ValueError(f"{path}: policy class from {module!r}, which stapp_sb3 cannot load")
+    return _import(ALGORITHM_BY_POLICY_MODULE[module])
+
+
+def shipped_policies() -> dict[str, Path]:
+    """Names of the policies inside the package, with their model files."""
+    return {path.stem: path for path in sorted(PRETRAINED_DIR.glob("*.zip"))}
+
+
+def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") -> Policy:
+    """Resolve a policy SPEC: ``random``, ``classical``, a shipped name, ``ALGO:PATH`` or a model PATH.
+
+    :param env: the MUTAPP env (``raw_env``) the policy will fly; the classical planner takes its geometry
+    """
+    if spec == "random":
+        return RandomPolicy(seed)
+    if spec == "classical":
+        return _import("stapp_sb3.planners:ClassicalPlanner").for_env(env)
+    shipped = shipped_policies()
+    if spec in shipped:
+        return ModelPolicy(algorithm_of(shipped[spec]).load(shipped[spec], device=device), spec)
+    prefix, _, rest = spec.partition(":")
+    if rest and prefix in ALGORITHM_BY_PREFIX:
+        algorithm, path = _import(ALGORITHM_BY_PREFIX[prefix]), rest
+    else:
+        path = spec
+        if not Path(path).is_file():
+            known = ", ".join(["random", "classical", *shipped])
+            raise ValueError(f"--policy {spec!r}: no such model file or policy name (known names: {known})")
+        algorithm = algorithm_of(path)
+    if not Path(path).is_file():
+        raise ValueError(f"--policy {spec!r}: no such model file {path!r}")
+    return ModelPolicy(algorithm.load(path, device=device), spec)
