@@ -232,6 +232,11 @@ class raw_env(ParallelEnv, EzPickle):
         return self._target_velocities.copy()
 
     @property
+    def config(self) -> dict[str, Any]:
+        """The constructor's keyword arguments (what ``raw_env(**env.config)`` rebuilds)."""
+        return dict(self._kwargs)
+
+    @property
     def layout(self) -> Layout | None:
         """The layout the current episode started from."""
         return self._layout
