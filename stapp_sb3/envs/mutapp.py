@@ -234,7 +234,7 @@ class raw_env(ParallelEnv, EzPickle):
     @property
     def config(self) -> dict[str, Any]:
         """The constructor's keyword arguments (what ``raw_env(**env.config)`` rebuilds)."""
-        return dict(self._kwargs)
+        return dict(self._ezpickle_kwargs)
 
     @property
     def layout(self) -> Layout | None:
