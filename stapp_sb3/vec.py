@@ -1,0 +1,173 @@
+"""SuperSuit vectorization of the MUTAPP env for Stable-Baselines3, with SuperSuit 3.11's defects mended.
+
+``make_vec_env`` stacks ``n_envs`` copies of the env, each contributing its ``n_uavs`` UAVs as rows, into one SB3
+``VecEnv`` of ``num_envs = n_envs * n_uavs`` rows, laid out sub-env-major:
+
+    row k * n_uavs + i  =  (sub-env k, UAV i)
+
+so ``obs.reshape(n_envs, n_uavs, obs_dim)`` regroups rows into joint observations (MADDPG relies on this).
+
+What ``SubEnvVecEnv`` mends, without forking SuperSuit:
+
+- ``seed()`` / ``TD3(..., seed=0)`` raised AttributeError on ``ConcatVecEnv`` / ``ProcConcatVec``;
+- with ``num_cpus > 0``, process p passed ``seed + p`` and its sub-env j got ``seed + p + j``, so sub-envs shared
+  seeds (and layouts). Here sub-env k always gets ``seed + k``, for any ``num_cpus``;
+- ``get_attr`` / ``set_attr`` / ``env_method`` raised or returned nonsense;
+- SuperSuit's SB3 wrapper folded truncations into ``dones`` and dropped them, so SB3's replay buffer treated time
+  limits as terminal. Here ``infos[row]["TimeLimit.truncated"]`` is set from the truncation flags.
+
+The sub-envs live in this process or in worker processes that SuperSuit owns and reaches through only a few
+instructions. ``env_is_wrapped`` is one of them that carries any picklable argument to every sub-env and returns
+their answers in row order, so it serves as the channel for seeding and attribute calls (``_SubEnvCall``); each
+sub-env answers to a random token drawn in its own copy, which tells copies apart after SuperSuit clones them.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import supersuit
+from gymnasium.utils import seeding
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+from supersuit.vector import MarkovVectorEnv
+
+from stapp_sb3.envs.mutapp import raw_env
+
+
+@dataclass
+class _SubEnvCall:
+    """An instruction for the sub-envs: ``kind`` is "token", "seed", "get_attr", "set_attr" or "env_method";
+    ``per_token`` holds each addressed sub-env's argument (sub-envs not in it answer None)."""
+
+    kind: str
+    name: str = ""
+    per_token: dict[str, Any] = field(default_factory=dict)
+
+
+class _AddressableMarkovVectorEnv(MarkovVectorEnv):
+    """SuperSuit's one-env-to-rows converter that also answers ``_SubEnvCall`` instructions."""
+
+    def __init__(self, par_env: raw_env) -> None:
+        super().__init__(par_env)
+        self._token: str | None = None
+
+    def env_is_wrapped(self, wrapper_class: Any) -> list[Any]:
+        if not isinstance(wrapper_class, _SubEnvCall):
+            return super().env_is_wrapped(wrapper_class)
+        if self._token is None:  # drawn in this copy, after SuperSuit's cloudpickle clone
+            self._token = secrets.token_hex(8)
+        call = wrapper_class
+        if call.kind == "token":
+            return [self._token]
+        if self._token not in call.per_token:
+            return [None]
+        argument = call.per_token[self._token]
+        if call.kind == "seed":
+            self.par_env.np_random, self.par_env.np_random_seed = seeding.np_random(argument)
+            return [argument]
+        if call.kind == "get_attr":
+            return [getattr(self.par_env, call.name)]
+        if call.kind == "set_attr":
+            setattr(self.par_env, call.name, argument)
+            return [None]
+        if call.kind == "env_method":
+            args, kwargs = argument
+            return [getattr(self.par_env, call.name)(*args, **kwargs)]
+        raise ValueError(f"unknown sub-env instruction {call.kind!r}")
+
+
+class SubEnvVecEnv(VecEnvWrapper):
+    """The SB3 ``VecEnv`` over SuperSuit's stack, with seeding, attribute access and timeouts mended.
+
+    :param venv: ``concat_vec_envs_v1(..., base_class="stable_baselines3")`` of ``_AddressableMarkovVectorEnv``
+    :param n_envs: number of sub-envs (copies of the PettingZoo env)
+    :param n_uavs: rows per sub-env
+    """
+
+    def __init__(self, venv: VecEnv, n_envs: int, n_uavs: int) -> None:
+        # Set before VecEnvWrapper.__init__, which already calls get_attr.
+        self.n_envs = n_envs
+        self.n_uavs = n_uavs
+        self._gym_vec_env = venv.venv  # SuperSuit's ConcatVecEnv / ProcConcatVec under its SB3 wrapper
+        self._tokens: list[str] = self._gym_vec_env.env_is_wrapped(_SubEnvCall("token"))
+        if len(set(self._tokens)) != n_envs:
+            raise RuntimeError(f"expected {n_envs} distinct sub-envs, SuperSuit built {len(set(self._tokens))}")
+        self._pending_seeds: list[int] | None = None
+        super().__init__(venv)
+
+    def _call(self, kind: str, name: str, per_sub_env: dict[int, Any]) -> list[Any]:
+        """Send an instruction to the sub-envs given by index (sub-env k: rows k*n_uavs .. k*n_uavs+n_uavs-1)."""
+        call = _SubEnvCall(kind, name, {self._tokens[k]: value for k, value in per_sub_env.items()})
+        return self._gym_vec_env.env_is_wrapped(call)
+
+    def _sub_envs_of(self, indices: VecEnvIndices) -> list[int]:
+        return sorted({row // self.n_uavs for row in self._get_indices(indices)})
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Sub-env k gets ``seed + k`` at the next ``reset`` (the same for any ``num_cpus``)."""
+        if seed is None:
+            seed = int(np.random.randint(0, 2**31 - 1))
+        self._pending_seeds = [seed + k for k in range(self.n_envs)]
+        return [seed + row // self.n_uavs for row in range(self.num_envs)]
+
+    def reset(self) -> np.ndarray:
+        if self._pending_seeds is not None:
+            self._call("seed", "", dict(enumerate(self._pending_seeds)))
+            self._pending_seeds = None
+        observations = self.venv.reset()
+        self.reset_infos = self.venv.reset_infos
+        return observations
+
+    def step_wait(self) -> VecEnvStepReturn:
+        # SuperSuit's SB3 wrapper would drop the truncation flags: take the gymnasium-style 5-tuple instead.
+        observations, rewards, terminations, truncations, infos = self._gym_vec_env.step_wait()
+        dones = np.logical_or(terminations, truncations)
+        infos = [
+            {**info, "TimeLimit.truncated": bool(truncated and not terminated)}
+            for info, terminated, truncated in zip(infos, terminations, truncations)
+        ]
+        return observations, rewards, dones, infos
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        rows = self._get_indices(indices)
+        answers = self._call("get_attr", attr_name, dict.fromkeys(self._sub_envs_of(rows)))
+        return [answers[row // self.n_uavs] for row in rows]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        self._call("set_attr", attr_name, dict.fromkeys(self._sub_envs_of(indices), value))
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        """Calls the method once per sub-env and returns its answer for each addressed row."""
+        rows = self._get_indices(indices)
+        answers = self._call("env_method", method_name, dict.fromkeys(self._sub_envs_of(rows), (method_args, method_kwargs)))
+        return [answers[row // self.n_uavs] for row in rows]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+
+def make_vec_env(n_envs: int = 8, num_cpus: int = 0, seed: int | None = None, **env_kwargs: Any) -> VecEnv:
+    """SB3 ``VecEnv`` of ``n_envs`` MUTAPP envs, ``n_envs * n_uavs`` rows (row ``k * n_uavs + i`` = sub-env k, UAV i).
+
+    :param n_envs: copies of the PettingZoo env
+    :param num_cpus: worker processes (0: all in this process)
+    :param seed: sub-env k is seeded with ``seed + k`` at the first reset (None: unseeded)
+    :param env_kwargs: keywords of ``mutapp_v0.parallel_env`` (validated there)
+    """
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs: expected an integer >= 1, got {n_envs!r}")
+    if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 0:
+        raise ValueError(f"num_cpus: expected an integer >= 0, got {num_cpus!r}")
+    env = raw_env(**env_kwargs)
+    stacked = supersuit.concat_vec_envs_v1(
+        _AddressableMarkovVectorEnv(env), n_envs, num_cpus=num_cpus, base_class="stable_baselines3"
+    )
+    vec_env = SubEnvVecEnv(stacked, n_envs, env.n_uavs)
+    if seed is not None:
+        vec_env.seed(seed)
+    return VecMonitor(vec_env)
