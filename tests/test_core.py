@@ -1,0 +1,113 @@
+"""The numpy maths of ``stapp_sb3.envs.core`` against numbers computed by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stapp_sb3.envs.core import assign_coverage, cap_speed, move_targets, pair_distances, step_terms
+
+
+def test_cap_speed_scales_by_the_norm_not_per_component():
+    actions = np.array([[1.0, 1.0], [0.3, 0.4], [0.0, 0.0], [-1.0, 0.0]])
+    velocities = cap_speed(actions, max_speed=2.0)
+    # (2, 2) has norm 2 sqrt 2 -> scaled to norm 2; (0.6, 0.8) has norm 1 < 2 -> unchanged.
+    np.testing.assert_allclose(velocities, [[math.sqrt(2), math.sqrt(2)], [0.6, 0.8], [0.0, 0.0], [-2.0, 0.0]])
+
+
+def test_move_targets_reflects_at_the_border():
+    positions = np.array([[0.95, 0.0], [-0.95, 0.98], [0.0, 0.0]])
+    velocities = np.array([[1.0, 0.5], [-1.0, 0.5], [0.2, -0.1]])
+    moved, reflected = move_targets(positions, velocities, dt=0.1)
+    np.testing.assert_allclose(moved, [[1.05, 0.05], [-1.05, 1.03], [0.02, -0.01]])
+    np.testing.assert_allclose(reflected, [[-1.0, 0.5], [1.0, -0.5], [0.2, -0.1]])
+    # Still outside on the next step: the velocity stays pointed inwards (no flip-flop).
+    moved, reflected = move_targets(np.array([[1.2, 0.0]]), np.array([[-0.5, 0.0]]), dt=0.1)
+    np.testing.assert_allclose(moved, [[1.15, 0.0]])
+    np.testing.assert_allclose(reflected, [[-0.5, 0.0]])
+
+
+def test_pair_distances():
+    distances = pair_distances(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([[3.0, 4.0], [1.0, 0.0], [1.0, 1.0]]))
+    np.testing.assert_allclose(distances, [[5.0, 1.0, math.sqrt(2)], [math.sqrt(13), 1.0, 0.0]])
+
+
+def _terms(uavs, targets, threats, sigma):
+    uavs, targets, threats = (np.asarray(points, dtype=float).reshape(-1, 2) for points in (uavs, targets, threats))
+    return step_terms(pair_distances(uavs, targets), pair_distances(uavs, uavs), pair_distances(uavs, threats), sigma)
+
+
+def test_r1_sums_the_nearest_uav_distance_of_each_target():
+    # Target 0 is 0.6 from UAV 0 (1.17 from UAV 1), target 1 is 1.0 from UAV 1 (1.41 from UAV 0); no ring reached.
+    terms = _terms([[-0.5, -0.5], [0.5, -0.5]], [[-0.5, 0.1], [0.5, 0.5]], [[0.0, 0.5]], sigma=0.1)
+    assert terms.r1 == pytest.approx(-1.6)
+    np.testing.assert_array_equal(terms.r2, [0.0, 0.0])
+    np.testing.assert_array_equal(terms.r3, [0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("gap", "sigma", "penalty", "collisions"),
+    [
+        (0.15, 0.1, 0.05, 0),  # inside the ring 0.05 + 0.05 + 0.1 = 0.2, no real collision
+        (0.25, 0.1, 0.0, 0),  # outside the ring
+        (0.15, 0.0, 0.0, 0),  # sigma 0: the ring is the collision distance 0.1
+        (0.08, 0.0, 0.02, 1),  # sigma 0, overlapping: 0.1 - 0.08, and a real collision
+        (0.08, 0.1, 0.12, 1),
+    ],
+)
+def test_r2_uav_uav_critical_ring(gap, sigma, penalty, collisions):
+    terms = _terms([[0.0, 0.0], [gap, 0.0], [0.0, 0.9]], [[0.5, 0.9]], [], sigma)
+    np.testing.assert_allclose(terms.r2, [-penalty, -penalty, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(terms.uav_collisions, [collisions, collisions, 0])
+    assert terms.agent_agent_collisions == collisions
+
+
+@pytest.mark.parametrize(
+    ("gap", "sigma", "penalty", "collisions"),
+    [
+        (0.25, 0.1, 0.05, 0),  # inside the ring 0.05 + 0.15 + 0.1 = 0.3
+        (0.35, 0.1, 0.0, 0),
+        (0.25, 0.0, 0.0, 0),  # sigma 0: the ring is the collision distance 0.2
+        (0.18, 0.0, 0.02, 1),
+        (0.18, 0.1, 0.12, 1),
+    ],
+)
+def test_r3_uav_threat_critical_ring(gap, sigma, penalty, collisions):
+    # Two threats on either side of UAV 0, at the same gap: both count.
+    terms = _terms([[0.0, 0.0], [0.0, 0.9]], [[0.5, 0.9]], [[gap, 0.0], [-gap, 0.0]], sigma)
+    np.testing.assert_allclose(terms.r3, [-2 * penalty, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(terms.threat_collisions, [2 * collisions, 0])
+    assert terms.agent_threat_collisions == 2 * collisions
+
+
+def test_one_uav_on_two_targets_is_not_complete():
+    covers = np.array([[True, True], [False, False]])
+    distances = np.array([[0.05, 0.07], [0.9, 0.9]])
+    covered_by, complete = assign_coverage(covers, distances)
+    np.testing.assert_array_equal(covered_by, [0, 0])
+    assert not complete
+
+
+def test_completion_finds_the_one_to_one_assignment():
+    # UAV 0 covers both targets (nearer to target 0), UAV 1 only target 0: the assignment must be 1 -> 0, 0 -> 1.
+    covers = np.array([[True, True], [True, False]])
+    distances = np.array([[0.02, 0.08], [0.05, 0.5]])
+    covered_by, complete = assign_coverage(covers, distances)
+    np.testing.assert_array_equal(covered_by, [1, 0])
+    assert complete
+
+
+def test_uncovered_target_reports_minus_one():
+    covers = np.array([[True, False], [False, False], [False, False]])
+    covered_by, complete = assign_coverage(covers, np.array([[0.01, 0.5], [0.7, 0.8], [0.9, 0.9]]))
+    np.testing.assert_array_equal(covered_by, [0, -1])
+    assert not complete
+
+
+def test_fewer_targets_than_uavs_complete_with_spare_uavs():
+    terms = _terms([[0.0, 0.0], [0.5, 0.5], [-0.5, 0.5]], [[0.03, 0.04]], [], sigma=0.1)
+    assert terms.task_complete
+    np.testing.assert_array_equal(terms.covered_by, [0])
+    assert terms.r1 == pytest.approx(-0.05)
