@@ -1,0 +1,40 @@
+"""``stapp train``: train an algorithm on the MUTAPP VecEnv (config: flags, ``--config FILE``, or ``--resume``)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from stapp_sb3.config import add_config_arguments, config_from_args
+from stapp_sb3.training import TrainConfig, resume_config, train
+
+COMMAND = "train"
+HELP = "train MATD3/MADDPG (centralized critics) or SB3's TD3/DDPG (parameter sharing) on the MUTAPP env"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", metavar="FILE", help="YAML file of TrainConfig keys (flags override it)")
+    parser.add_argument("--resume", metavar="RUN_DIR", help="continue a run folder from its latest checkpoint")
+    add_config_arguments(parser, TrainConfig)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.resume:
+        if args.config:
+            raise ValueError("--resume takes the run folder's own config.yaml; drop --config")
+        run_dir = Path(args.resume)
+        given = {name: value for name, value in vars(args).items() if name in TrainConfig.__dataclass_fields__}
+        config = resume_config(run_dir, given)
+        result = train(config, run_dir, resume=True)
+    else:
+        config = config_from_args(TrainConfig, args, args.config)
+        result = train(config)
+    if result.interrupted:
+        print(f"interrupted at {result.model.num_timesteps} timesteps; checkpoint saved in {result.run_dir}")
+        print(f"continue with: stapp train --resume {result.run_dir}")
+        return 130
+    if result.eval_history:
+        last = result.eval_history[-1]
+        print(f"final evaluation: TCR {last['tcr']:.3f}, CPBAA {last['cpbaa']:.4%}, CPBAT {last['cpbat']:.4%}")
+    print(f"run folder: {result.run_dir}")
+    return 0

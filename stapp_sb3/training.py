@@ -1,0 +1,363 @@
+"""Training runs: one config schema, the algorithms built from it, evaluation, checkpoints and resuming.
+
+A run folder ``logs/{env}__{algo}__{seed}__{time}/`` holds ``config.yaml`` (the config used), ``hyperparameters.md``
+(the table logged at start), SB3's logs (``progress.csv``, tensorboard events), ``checkpoints/`` (periodic models
+and the latest replay buffer), ``best_model.zip`` (best evaluation TCR) and ``final_model.zip``.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import VecEnv
+
+from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, save_yaml
+from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
+from stapp_sb3.vec import make_vec_env
+
+ALGORITHMS = ("td3", "ddpg", "maddpg", "matd3")
+ENV_FIELDS = (
+    "n_uavs", "n_targets", "n_threats", "sigma", "max_steps", "target_speed", "max_speed", "dt", "action_noise",
+    "reward_mode",
+)
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on. Timesteps count VecEnv rows, as SB3 does (one vector step adds
+    ``n_envs * n_uavs``)."""
+
+    algo: str = option("matd3", "algorithm", ALGORITHMS)
+    seed: int = option(0, "random seed of the algorithm and the envs (sub-env k gets seed + k)")
+    # Environment (mutapp_v0 keywords)
+    n_uavs: int = option(3, "UAVs")
+    n_targets: int | None = option(None, "targets (None: as many as UAVs)")
+    n_threats: int = option(2, "threat areas")
+    sigma: float = option(0.1, "critical-area width of the reward")
+    max_steps: int = option(50, "steps per episode")
+    target_speed: float = option(0.0, "target speed (0: static targets)")
+    max_speed: float = option(1.0, "UAV speed limit")
+    dt: float = option(0.1, "time step")
+    action_noise: float = option(0.0, "std of the Gaussian noise on UAV moves (a training option of the env)")
+    reward_mode: str = option("mixed", "per-UAV penalties (mixed) or their sum for all (global)", ("mixed", "global"))
+    # Vectorization
+    n_envs: int = option(8, "copies of the env in the VecEnv")
+    num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
+    # Algorithm
+    total_timesteps: int = option(2_000_000, "training length in VecEnv rows")
+    learning_rate: float = option(1e-3, "actor learning rate (and the critics' unless critic_learning_rate is set)")
+    critic_learning_rate: float | None = option(None, "critic learning rate (maddpg/matd3 only; None: learning_rate)")
+    buffer_size: int = option(1_000_000, "replay buffer size in transitions")
+    learning_starts: int = option(5_000, "timesteps of random actions before learning")
+    batch_size: int = option(256, "minibatch size")
+    tau: float = option(0.01, "polyak coefficient of the target networks")
+    gamma: float = option(0.95, "discount factor")
+    train_freq: int = option(1, "vector steps between updates")
+    gradient_steps: int = option(1, "gradient steps per update")
+    exploration_noise: float = option(0.2, "std of the Gaussian exploration noise")
+    policy_delay: int = option(2, "critic updates per actor update (td3/matd3)")
+    target_policy_noise: float = option(0.2, "target policy smoothing noise (td3/matd3)")
+    target_noise_clip: float = option(0.5, "clip of the target policy smoothing noise (td3/matd3)")
+    net_arch: list[int] = option([128, 128], "hidden layer sizes of actors and critics")
+    share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
+    share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
+    device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
+    # Evaluation, checkpoints, logging
+    eval_freq: int = option(50_000, "timesteps between evaluations (0: none)")
+    eval_scenarios: str | None = option(None, "stapp-scenarios/1 file for evaluation (None: a generated set)")
+    eval_episodes: int = option(100, "layouts of the generated evaluation set")
+    eval_seed: int = option(20191115, "seed of the generated evaluation set")
+    checkpoint_freq: int = option(200_000, "timesteps between checkpoints (0: only at the end)")
+    save_replay_buffer: bool = option(True, "keep the latest replay buffer with the checkpoints (for --resume)")
+    time_limit: float | None = option(None, "stop training after this many seconds of wall time")
+    log_dir: str = option("logs", "folder of run folders")
+    progress_bar: bool = option(True, "SB3's progress bar")
+    verbose: int = option(1, "SB3 verbosity")
+
+    def validate(self) -> None:
+        positive = ("n_envs", "total_timesteps", "buffer_size", "batch_size", "train_freq", "gradient_steps",
+                    "policy_delay", "eval_episodes")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        for name in ("num_cpus", "learning_starts", "eval_freq", "checkpoint_freq"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
+        for name in ("learning_rate", "tau", "gamma"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"{name}: expected a number in (0, 1], got {getattr(self, name)}")
+        if self.critic_learning_rate is not None and not 0 < self.critic_learning_rate <= 1:
+            raise ValueError(f"critic_learning_rate: expected a number in (0, 1], got {self.critic_learning_rate}")
+        if self.critic_learning_rate is not None and self.algo in ("td3", "ddpg"):
+            raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
+        for name in ("exploration_noise", "target_policy_noise", "target_noise_clip"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
+        if not self.net_arch or min(self.net_arch) < 1:
+            raise ValueError(f"net_arch: expected positive layer sizes, got {self.net_arch}")
+        if self.time_limit is not None and self.time_limit <= 0:
+            raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in ENV_FIELDS}
+
+
+def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
+    values = load_yaml(path)
+    values.update(overrides or {})
+    return config_from_dict(TrainConfig, values, str(path))
+
+
+def env_name(config: TrainConfig) -> str:
+    """``mutapp_n3d2`` (``_moving`` when targets move)."""
+    return f"mutapp_n{config.n_uavs}d{config.n_threats}" + ("_moving" if config.target_speed > 0 else "")
+
+
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
+    if algo == "td3":
+        return TD3
+    if algo == "ddpg":
+        return DDPG
+    from stapp_sb3.maddpg import MADDPG, MATD3
+
+    return {"maddpg": MADDPG, "matd3": MATD3}[algo]
+
+
+def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
+    """The algorithm of ``config.algo`` on ``env``, every hyperparameter passed explicitly."""
+    common: dict[str, Any] = dict(
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        tau=config.tau,
+        gamma=config.gamma,
+        train_freq=(config.train_freq, "step"),
+        gradient_steps=config.gradient_steps,
+        action_noise=NormalActionNoise(np.zeros(2), config.exploration_noise * np.ones(2)),
+        policy_kwargs={"net_arch": list(config.net_arch)},
+        verbose=config.verbose,
+        seed=config.seed,
+        device=config.device,
+    )
+    smoothing = dict(
+        policy_delay=config.policy_delay,
+        target_policy_noise=config.target_policy_noise,
+        target_noise_clip=config.target_noise_clip,
+    )
+    algorithm = algorithm_class(config.algo)
+    if config.algo == "td3":
+        return algorithm("MlpPolicy", env, **common, **smoothing)
+    if config.algo == "ddpg":
+        return algorithm("MlpPolicy", env, **common)
+    multi_agent = dict(
+        critic_learning_rate=config.critic_learning_rate,
+        share_actor=config.share_actor,
+        share_critic=config.share_critic,
+    )
+    if config.algo == "matd3":
+        return algorithm("MlpPolicy", env, **common, **smoothing, **multi_agent)
+    return algorithm("MlpPolicy", env, **common, **multi_agent)
+
+
+def evaluation_layouts(config: TrainConfig) -> list[Layout]:
+    """The fixed evaluation set: ``eval_scenarios`` or ``eval_episodes`` layouts drawn from ``eval_seed``."""
+    if config.eval_scenarios is not None:
+        return load_scenarios(config.eval_scenarios).layouts
+    return generate_scenarios(
+        config.eval_episodes, config.eval_seed, config.n_uavs, config.n_targets, config.n_threats,
+        config.target_speed, prefix="eval",
+    ).layouts
+
+
+class ScenarioEvalCallback(BaseCallback):
+    """Every ``eval_freq`` timesteps: evaluate the current policy on fixed layouts, log ``eval/*`` through the
+    SB3 logger, and keep the best model by TCR (ties: fewer collisions) as ``best_model.zip``."""
+
+    def __init__(self, layouts: list[Layout], env_kwargs: dict[str, Any], eval_freq: int, run_dir: Path) -> None:
+        super().__init__()
+        self.layouts = layouts
+        self.env_kwargs = dict(env_kwargs, action_noise=0.0)
+        self.eval_freq = eval_freq
+        self.run_dir = run_dir
+        self.best_score: tuple[float, float] | None = None
+        self.history: list[dict[str, float]] = []
+        self._last_eval_at = 0
+
+    def _on_step(self) -> bool:
+        if self.eval_freq and self.num_timesteps - self._last_eval_at >= self.eval_freq:
+            self._last_eval_at = self.num_timesteps
+            self.evaluate_now()
+        return True
+
+    def evaluate_now(self) -> dict[str, float]:
+        from stapp_sb3.evaluation import evaluate
+        from stapp_sb3.policy import ModelPolicy
+
+        result = evaluate(ModelPolicy(self.model, "training"), self.layouts, self.env_kwargs)
+        summary = result.summary
+        metrics = {
+            "tcr": summary["tcr"],
+            "cpbaa": summary["cpbaa"],
+            "cpbat": summary["cpbat"],
+            "mean_reward": float(np.mean([record.rewards.sum(axis=0).mean() for record in result.records])),
+            "mean_steps": summary["mean_steps"],
+        }
+        if summary.get("distance_ratio") is not None:
+            metrics["distance_ratio"] = summary["distance_ratio"]
+        for key, value in metrics.items():
+            self.logger.record(f"eval/{key}", value)
+        self.logger.dump(self.num_timesteps)
+        self.history.append({"timesteps": self.num_timesteps, "time": time.time(), **metrics})
+        score = (metrics["tcr"], -(metrics["cpbaa"] + metrics["cpbat"]))
+        if self.best_score is None or score > self.best_score:
+            self.best_score = score
+            self.model.save(self.run_dir / "best_model.zip")
+        return metrics
+
+
+class CheckpointEveryCallback(BaseCallback):
+    """``checkpoints/model_{timesteps}_steps.zip`` every ``checkpoint_freq`` timesteps, with the latest replay
+    buffer (``checkpoints/replay_buffer.pkl``, overwritten) when asked."""
+
+    def __init__(self, checkpoint_dir: Path, checkpoint_freq: int, save_replay_buffer: bool) -> None:
+        super().__init__()
+        self.checkpoint_dir = checkpoint_dir
+        self.checkpoint_freq = checkpoint_freq
+        self.save_replay_buffer = save_replay_buffer
+        self._last_save_at = 0
+
+    def _init_callback(self) -> None:
+        self._last_save_at = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.checkpoint_freq and self.num_timesteps - self._last_save_at >= self.checkpoint_freq:
+            self.save_now()
+        return True
+
+    def save_now(self) -> Path:
+        self._last_save_at = self.num_timesteps
+        return save_checkpoint(self.model, self.checkpoint_dir, self.save_replay_buffer)
+
+
+class WallTimeLimitCallback(BaseCallback):
+    """Stops ``learn`` once ``seconds`` of wall time have passed since this callback started."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        self.seconds = seconds
+        self._deadline = 0.0
+
+    def _on_training_start(self) -> None:
+        self._deadline = time.monotonic() + self.seconds
+
+    def _on_step(self) -> bool:
+        return time.monotonic() < self._deadline
+
+
+def save_checkpoint(model: BaseAlgorithm, checkpoint_dir: Path, with_replay_buffer: bool) -> Path:
+    checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    path = checkpoint_dir / f"model_{model.num_timesteps}_steps.zip"
+    if with_replay_buffer and hasattr(model, "save_replay_buffer"):
+        model.save_replay_buffer(checkpoint_dir / "replay_buffer.pkl")
+    model.save(path)  # written last: a model file means its buffer is complete
+    return path
+
+
+def latest_checkpoint(run_dir: Path) -> Path:
+    checkpoints = list((run_dir / "checkpoints").glob("model_*_steps.zip"))
+    if not checkpoints:
+        raise ValueError(f"--resume {run_dir}: no checkpoints/model_*_steps.zip to resume from")
+    return max(checkpoints, key=lambda path: int(re.findall(r"model_(\d+)_steps", path.name)[0]))
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    model: BaseAlgorithm
+    eval_history: list[dict[str, float]]
+    interrupted: bool
+
+
+def new_run_dir(config: TrainConfig) -> Path:
+    name = f"{env_name(config)}__{config.algo}__{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir = Path(config.log_dir) / name
+    suffix = 1
+    while run_dir.exists():
+        suffix += 1
+        run_dir = Path(config.log_dir) / f"{name}-{suffix}"
+    return run_dir
+
+
+def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False,
+          extra_callbacks: list[BaseCallback] | None = None) -> TrainResult:
+    """Train ``config`` in ``run_dir`` (a new run folder if None); ``resume`` continues its latest checkpoint.
+
+    Ctrl-C saves a checkpoint and returns with ``interrupted=True``.
+    """
+    config.validate()
+    layouts = evaluation_layouts(config) if config.eval_freq else []
+    run_dir = Path(run_dir) if run_dir is not None else new_run_dir(config)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    env = make_vec_env(config.n_envs, config.num_cpus, config.seed, **config.env_kwargs)
+    if resume:
+        checkpoint = latest_checkpoint(run_dir)
+        model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device)
+        buffer = run_dir / "checkpoints" / "replay_buffer.pkl"
+        if buffer.exists() and config.save_replay_buffer:
+            model.load_replay_buffer(buffer)
+        previous_log = run_dir / "progress.csv"
+        if previous_log.exists():  # SB3's CSV writer truncates: keep the earlier part beside it
+            previous_log.rename(run_dir / f"progress_until_{model.num_timesteps}.csv")
+    else:
+        model = build_model(config, env)
+        save_yaml(run_dir / "config.yaml", config)
+        table = config_table(config)
+        (run_dir / "hyperparameters.md").write_text(table + "\n", encoding="utf-8")
+        if config.verbose:
+            print(table)
+    model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
+
+    evaluation = ScenarioEvalCallback(layouts, config.env_kwargs, config.eval_freq, run_dir)
+    checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
+    callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
+    if config.time_limit is not None:
+        callbacks.append(WallTimeLimitCallback(config.time_limit))
+    remaining = max(config.total_timesteps - model.num_timesteps, 0) if resume else config.total_timesteps
+    interrupted = False
+    try:
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=not resume,
+            progress_bar=config.progress_bar,
+            log_interval=10,
+        )
+    except KeyboardInterrupt:
+        interrupted = True
+    checkpoints.save_now()
+    if not interrupted:
+        if config.eval_freq and evaluation._last_eval_at != model.num_timesteps:
+            evaluation.evaluate_now()
+        model.save(run_dir / "final_model.zip")
+    env.close()
+    return TrainResult(run_dir, model, evaluation.history, interrupted)
+
+
+def resume_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
+    """The config a run folder was trained with (``config.yaml``), with ``overrides`` (e.g. a longer budget)."""
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        raise ValueError(f"--resume {run_dir}: no config.yaml (not a stapp run folder)")
+    return load_train_config(path, overrides)
