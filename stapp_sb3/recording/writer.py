@@ -1,0 +1,296 @@
+"""Write episodes to an MCAP file with foxglove-sdk: ``/scene`` (SceneUpdate), ``/metrics`` and ``/episode`` (JSON).
+
+See ``topics.py`` for the time layout and ``docs/mcap.md`` for the file as a whole.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import os
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.envs.rendering import UAV_COLOURS
+from stapp_sb3.envs.scenario import Layout
+from stapp_sb3.policy import Policy
+from stapp_sb3.recording import topics
+from stapp_sb3.rollout import EpisodeRecord, run_episode
+
+_RING_POINTS = 48
+_DISC_HEIGHT = 0.01
+_TARGET_HEIGHT = 0.02
+_LABEL_FONT_PX = 12.0
+
+
+def _foxglove() -> Any:
+    try:
+        import foxglove
+    except ImportError as error:
+        raise ImportError("MCAP recording needs foxglove-sdk: pip install foxglove-sdk (or pip install stapp_sb3)") from error
+    return foxglove
+
+
+def full_env_config(env_config: dict[str, Any]) -> dict[str, Any]:
+    """The env's keyword arguments with the constructor's defaults filled in for any left out."""
+    parameters = inspect.signature(raw_env.__init__).parameters.values()
+    defaults = {p.name: p.default for p in parameters if p.default is not inspect.Parameter.empty}
+    unknown = set(env_config) - set(defaults)
+    if unknown:
+        raise ValueError(f"metadata['env_config']: unknown env argument {sorted(unknown)[0]!r}")
+    return {**defaults, **env_config}
+
+
+def _check_metadata(metadata: dict[str, Any]) -> dict[str, Any]:
+    for key in ("env_config", "policy", "seed", "scenarios"):
+        if key not in metadata:
+            raise ValueError(f"metadata: missing key {key!r} (expected env_config, policy, seed, scenarios)")
+    if not isinstance(metadata["env_config"], dict):
+        raise ValueError("metadata['env_config']: expected a dict of env keyword arguments")
+    seed = metadata["seed"]
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise ValueError(f"metadata['seed']: expected an int or None, got {seed!r}")
+    env_config = full_env_config(metadata["env_config"])
+    dt = env_config["dt"]
+    if not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"metadata['env_config']['dt']: expected a positive number, got {dt!r}")
+    scenarios = metadata["scenarios"]
+    return {
+        "env_config": env_config,
+        "policy": str(metadata["policy"]),
+        "seed": None if seed is None else int(seed),
+        "scenarios": None if scenarios is None else str(scenarios),
+    }
+
+
+class _Style:
+    """Sizes and colours of the scene, and the foxglove objects that never change (shared by all messages)."""
+
+    def __init__(self, env_config: dict[str, Any]) -> None:
+        from matplotlib.colors import to_rgb
+
+        messages = _foxglove().messages
+        self.m = messages
+        self.identity = messages.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)  # the default w is 0, not the identity
+        self.sigma = float(env_config["sigma"])
+        self.radius = {key: float(env_config[f"{key}_radius"]) for key in ("uav", "target", "threat")}
+        self.uav_colours = [messages.Color(r=r, g=g, b=b, a=1.0) for r, g, b in map(to_rgb, UAV_COLOURS)]
+        self.covered_colours = [messages.Color(r=r, g=g, b=b, a=0.8) for r, g, b in map(to_rgb, UAV_COLOURS)]
+        self.uncovered = messages.Color(r=0.75, g=0.75, b=0.75, a=0.6)
+        self.threat = messages.Color(r=0.84, g=0.15, b=0.16, a=0.8)
+        self.critical = messages.Color(r=0.84, g=0.15, b=0.16, a=0.25)
+        self.label = messages.Color(r=1.0, g=1.0, b=1.0, a=1.0)
+        self.uav_size = self._vector(2 * self.radius["uav"], 2 * self.radius["uav"], 2 * self.radius["uav"])
+        self.target_size = self._vector(2 * self.radius["target"], 2 * self.radius["target"], _TARGET_HEIGHT)
+        self.threat_size = self._vector(2 * self.radius["threat"], 2 * self.radius["threat"], _DISC_HEIGHT)
+
+    def _vector(self, x: float, y: float, z: float) -> Any:
+        return self.m.Vector3(x=x, y=y, z=z)
+
+    def pose(self, x: float, y: float, z: float = 0.0) -> Any:
+        return self.m.Pose(position=self.m.Vector3(x=x, y=y, z=z), orientation=self.identity)
+
+    def uav_colour(self, index: int) -> Any:
+        return self.uav_colours[index % len(self.uav_colours)]
+
+    def target_colour(self, coverer: int) -> Any:
+        return self.uncovered if coverer < 0 else self.covered_colours[coverer % len(self.covered_colours)]
+
+
+class _EpisodeScene:
+    """The ``/scene`` updates of one episode. Threat entities never change and are built once."""
+
+    def __init__(self, style: _Style, index: int, record: EpisodeRecord) -> None:
+        self.style = style
+        self.record = record
+        self.agents = record.agents.tolist()
+        self.targets = record.targets.tolist()
+        self.covered_by = record.covered_by.tolist()
+        self.episode_entry = style.m.KeyValuePair(key="episode", value=str(index))
+        self.paths: list[list[Any]] = [[] for _ in range(record.agents.shape[1])]
+        self.threat_entities = [self._threat(k, x, y) for k, (x, y) in enumerate(record.threats.tolist())]
+
+    def _threat(self, k: int, x: float, y: float) -> Any:
+        style, m = self.style, self.style.m
+        disc = m.CylinderPrimitive(
+            pose=style.pose(x, y), size=style.threat_size, bottom_scale=1.0, top_scale=1.0, color=style.threat
+        )
+        lines = []
+        if style.sigma > 0:
+            # The critical area: a ring between the threat's edge and sigma beyond it.
+            middle = style.radius["threat"] + style.sigma / 2
+            angles = np.linspace(0.0, 2 * np.pi, _RING_POINTS, endpoint=False)
+            ring = [m.Point3(x=px, y=py, z=0.0) for px, py in zip(x + middle * np.cos(angles), y + middle * np.sin(angles))]
+            lines.append(m.LinePrimitive(
+                type=m.LinePrimitiveLineType.LineLoop, pose=style.pose(0.0, 0.0), thickness=style.sigma,
+                scale_invariant=False, points=ring, color=style.critical,
+            ))
+        return m.SceneEntity(
+            frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=[self.episode_entry], cylinders=[disc], lines=lines
+        )
+
+    def update(self, step: int) -> Any:
+        """The SceneUpdate of frame ``step`` (0: the layout); frames must be asked for in order."""
+        style, m = self.style, self.style.m
+        entity_metadata = [self.episode_entry, m.KeyValuePair(key="step", value=str(step))]
+        entities = []
+        # A new episode starts from an empty scene, whatever the previous one left.
+        deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
+        for i, (x, y) in enumerate(self.agents[step]):
+            self.paths[i].append(m.Point3(x=x, y=y, z=0.0))
+            entities.append(m.SceneEntity(
+                frame_id=topics.FRAME_ID, id=f"uav_{i}", metadata=entity_metadata,
+                spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=style.uav_colour(i))],
+                texts=[m.TextPrimitive(
+                    pose=style.pose(x, y, 2 * style.radius["uav"]), billboard=True, font_size=_LABEL_FONT_PX,
+                    scale_invariant=True, color=style.label, text=f"uav_{i}",
+                )],
+                lines=[m.LinePrimitive(
+                    type=m.LinePrimitiveLineType.LineStrip, pose=style.pose(0.0, 0.0), thickness=2.0,
+                    scale_invariant=True, points=self.paths[i], color=style.uav_colour(i),
+                )],
+            ))
+        coverers = self.covered_by[step - 1] if step > 0 else [-1] * len(self.targets[0])
+        for j, (x, y) in enumerate(self.targets[step]):
+            entities.append(m.SceneEntity(
+                frame_id=topics.FRAME_ID, id=f"target_{j}", metadata=entity_metadata,
+                cylinders=[m.CylinderPrimitive(
+                    pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
+                    color=style.target_colour(coverers[j]),
+                )],
+            ))
+        entities.extend(self.threat_entities)
+        return m.SceneUpdate(deletions=deletions, entities=entities)
+
+
+def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
+    """The ``/metrics`` messages of an episode, one per step (steps 1..steps)."""
+    rewards, r2, r3 = record.rewards.tolist(), record.r2.tolist(), record.r3.tolist()
+    r1 = record.r1.tolist()
+    uu, ud = record.agent_agent_collisions.tolist(), record.agent_threat_collisions.tolist()
+    covered_by = record.covered_by.tolist()
+    return [
+        {
+            "episode": index,
+            "step": t + 1,
+            "r1": r1[t],
+            "uavs": [
+                {"reward": rewards[t][i], "r1": r1[t], "r2": r2[t][i], "r3": r3[t][i]} for i in range(len(rewards[t]))
+            ],
+            "agent_agent_collisions": uu[t],
+            "agent_threat_collisions": ud[t],
+            "targets_covered": sum(coverer >= 0 for coverer in covered_by[t]),
+            "covered_by": covered_by[t],
+        }
+        for t in range(record.steps)
+    ]
+
+
+def _episode_header(index: int, record: EpisodeRecord, start_time_ns: int, dt_ns: int, run: dict[str, Any]) -> dict:
+    return {
+        "format": topics.FORMAT,
+        "episode": index,
+        "scenario_id": record.id,
+        "steps": record.steps,
+        "completed": bool(record.completed),
+        "start_time_ns": start_time_ns,
+        "dt_ns": dt_ns,
+        "path_lengths": record.path_lengths.tolist(),
+        **run,
+    }
+
+
+class _Channels:
+    """The file's channels, on a private context so that no other open writer receives these messages."""
+
+    def __init__(self) -> None:
+        foxglove = _foxglove()
+        self.context = foxglove.Context()
+        self.scene = foxglove.channels.SceneUpdateChannel(topics.SCENE_TOPIC, context=self.context)
+        self.metrics = foxglove.Channel(topics.METRICS_TOPIC, schema=topics.METRICS_SCHEMA, context=self.context)
+        self.episode = foxglove.Channel(topics.EPISODE_TOPIC, schema=topics.EPISODE_SCHEMA, context=self.context)
+
+    def close(self) -> None:
+        for channel in (self.scene, self.metrics, self.episode):
+            channel.close()
+
+    def log_episode(self, style: _Style, index: int, record: EpisodeRecord, start_time_ns: int, dt_ns: int,
+                    run: dict[str, Any]) -> None:
+        self.episode.log(_episode_header(index, record, start_time_ns, dt_ns, run), log_time=start_time_ns)
+        scene = _EpisodeScene(style, index, record)
+        metrics = _step_metrics(index, record)
+        for step in range(record.steps + 1):
+            log_time = start_time_ns + step * dt_ns
+            self.scene.log(scene.update(step), log_time=log_time)
+            if step > 0:
+                self.metrics.log(metrics[step - 1], log_time=log_time)
+
+
+def _write(path: str, records: Sequence[EpisodeRecord], run: dict[str, Any]) -> None:
+    foxglove = _foxglove()
+    style = _Style(run["env_config"])
+    dt_ns = round(run["env_config"]["dt"] * 1e9)
+    channels = _Channels()
+    try:
+        with foxglove.open_mcap(path, context=channels.context) as writer:
+            start_step = 0
+            for index, record in enumerate(records):
+                channels.log_episode(style, index, record, start_step * dt_ns, dt_ns, run)
+                writer.flush()  # one chunk per episode: a damaged chunk costs only its own episode
+                start_step += record.steps + 1
+            writer.write_metadata(topics.RECORDING_METADATA, {
+                "format": topics.FORMAT,
+                "episodes": str(len(records)),
+                "policy": run["policy"],
+                "seed": json.dumps(run["seed"]),
+                "scenarios": json.dumps(run["scenarios"]),
+                "env_config": json.dumps(run["env_config"]),
+            })
+    finally:
+        channels.close()
+
+
+def write_mcap(path: str | os.PathLike[str], records: Sequence[EpisodeRecord], metadata: dict[str, Any]) -> None:
+    """Write episodes to a ``stapp-mcap/1`` file, atomically: a failure never leaves a partial file at ``path``.
+
+    :param records: the episodes, in the order they follow each other in time
+    :param metadata: ``env_config`` (the env's keyword arguments; defaults fill any left out), ``policy`` (str),
+        ``seed`` (int or None), ``scenarios`` (the scenario file, str or None)
+    """
+    run = _check_metadata(metadata)
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    # A fresh name beside the target (created exclusively, with the usual permissions), renamed over at the end.
+    temporary = target.with_name(f".{target.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        _write(str(temporary), records, run)
+        os.replace(temporary, target)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+def record_episodes(
+    path: str | os.PathLike[str],
+    env: raw_env,
+    policy: Policy,
+    layouts: Sequence[Layout],
+    metadata: dict[str, Any] | None = None,
+    seed: int | None = None,
+) -> list[EpisodeRecord]:
+    """Fly ``policy`` from each layout and write the episodes to ``path``; returns what the env reported.
+
+    :param metadata: as ``write_mcap``'s; ``env_config`` defaults to ``env.config``, ``policy`` to ``policy.name``,
+        ``seed`` to ``seed`` and ``scenarios`` to None
+    :param seed: seeds the env's generator at the first episode (action noise)
+    """
+    records = [run_episode(env, policy, layout, seed=seed if i == 0 else None) for i, layout in enumerate(layouts)]
+    defaults = {"env_config": env.config, "policy": policy.name, "seed": seed, "scenarios": None}
+    write_mcap(path, records, {**defaults, **(metadata or {})})
+    return records
