@@ -97,6 +97,10 @@ def _decoder_factories() -> list[Any]:
     return [ProtobufDecoderFactory(), _JsonDecoderFactory()]
 
 
+def _describe(error: Exception) -> str:
+    return f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+
+
 def _read_messages(data: bytes) -> tuple[list[tuple[str, int, Any]], str | None]:
     """(topic, log_time, decoded) of every message before the first damage, and what the damage is (None if none)."""
     from mcap.reader import NonSeekingReader
@@ -111,7 +115,7 @@ def _read_messages(data: bytes) -> tuple[list[tuple[str, int, Any]], str | None]
     # Whatever a damaged file makes the parser raise (bad lengths, CRCs, compression, protobuf), the reading stops
     # there and what came before is kept.
     except Exception as error:
-        return messages, f"damaged after {len(messages)} messages ({type(error).__name__}: {error})"
+        return messages, f"damaged after {len(messages)} messages ({_describe(error)})"
     return messages, None
 
 
@@ -129,7 +133,7 @@ def _summary_problem(data: bytes, message_count: int) -> str | None:
     try:
         summary = make_reader(io.BytesIO(data), validate_crcs=True).get_summary()
     except Exception as error:  # a summary the reader cannot parse is damage, whatever it raises
-        return f"summary section unreadable ({type(error).__name__}: {error})"
+        return f"summary section unreadable ({_describe(error)})"
     if summary is None or summary.statistics is None:
         return "no statistics in the summary section"
     if summary.statistics.message_count != message_count:
@@ -222,7 +226,7 @@ def read_mcap(path: str | os.PathLike[str]) -> list[ReplayedEpisode]:
     try:
         episodes, incomplete = _episodes(messages)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
-        raise RecordingError(f"{name}: not a {topics.FORMAT} recording ({type(error).__name__}: {error})", []) from None
+        raise RecordingError(f"{name}: not a {topics.FORMAT} recording ({_describe(error)})", []) from None
     if problem is None and incomplete:
         problem = f"episodes {incomplete} lack frames or steps"
     if problem is None:

@@ -18,8 +18,8 @@ import numpy as np
 
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.rendering import UAV_COLOURS
-from stapp_sb3.envs.scenario import Layout
-from stapp_sb3.policy import Policy
+from stapp_sb3.envs.scenario import Layout, ScenarioSet, load_scenarios
+from stapp_sb3.policy import Policy, load_policy
 from stapp_sb3.recording import topics
 from stapp_sb3.rollout import EpisodeRecord, run_episode
 
@@ -294,3 +294,34 @@ def record_episodes(
     defaults = {"env_config": env.config, "policy": policy.name, "seed": seed, "scenarios": None}
     write_mcap(path, records, {**defaults, **(metadata or {})})
     return records
+
+
+def env_for_scenarios(scenarios: ScenarioSet) -> raw_env:
+    """A MUTAPP env with the counts and sizes of a scenario set (other arguments at their defaults)."""
+    return raw_env(
+        n_uavs=scenarios.n_uavs,
+        n_targets=scenarios.n_targets,
+        n_threats=scenarios.n_threats,
+        uav_radius=scenarios.sizes["agent"],
+        target_radius=scenarios.sizes["target"],
+        threat_radius=scenarios.sizes["threat"],
+    )
+
+
+def record_scenarios(
+    path: str | os.PathLike[str],
+    policy_spec: str,
+    scenarios_path: str | os.PathLike[str],
+    episodes: int | None = None,
+    seed: int | None = 0,
+    device: str = "cpu",
+) -> list[EpisodeRecord]:
+    """What ``stapp record`` does: fly a policy (a ``load_policy`` spec) on the first ``episodes`` layouts of a
+    scenario file (all if None) and write them to ``path``."""
+    scenarios = load_scenarios(scenarios_path)
+    if episodes is not None and not 1 <= episodes <= len(scenarios):
+        raise ValueError(f"--episodes {episodes}: {scenarios_path} holds {len(scenarios)} scenarios")
+    env = env_for_scenarios(scenarios)
+    policy = load_policy(policy_spec, env, seed=seed, device=device)
+    metadata = {"env_config": env.config, "policy": policy_spec, "seed": seed, "scenarios": os.fspath(scenarios_path)}
+    return record_episodes(path, env, policy, scenarios.layouts[:episodes], metadata, seed=seed)
