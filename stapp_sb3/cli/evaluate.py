@@ -1,0 +1,105 @@
+"""``stapp evaluate``: a policy on a scenario file (or random layouts), the spec's metrics, ``stapp-eval/1``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.envs.scenario import load_scenarios
+from stapp_sb3.evaluation import (
+    EvaluationResult,
+    evaluate,
+    evaluate_random,
+    format_summary,
+    scenario_env_config,
+    write_evaluation,
+)
+from stapp_sb3.policy import load_policy
+
+COMMAND = "evaluate"
+HELP = "evaluate a policy on a scenario set: TCR, CPBAA, CPBAT, distance ratio, steps, decision time"
+# Flags that describe random layouts: a scenario file fixes these itself.
+LAYOUT_FLAGS = {"n_uavs": "--n-uavs", "n_targets": "--n-targets", "n_threats": "--n-threats",
+                "target_speed": "--target-speed"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", required=True, metavar="SPEC",
+                        help="random, classical, a shipped name, ALGO:PATH or a model PATH")
+    parser.add_argument("--scenarios", metavar="FILE", help="stapp-scenarios/1 file to evaluate on")
+    parser.add_argument("--episodes", type=int, metavar="N", help="evaluate on N random layouts instead of a file")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random layouts and of the random policy")
+    parser.add_argument("--n-uavs", type=int, help="UAVs of the random layouts (default 3)")
+    parser.add_argument("--n-targets", type=int, help="targets of the random layouts (default: as many as UAVs)")
+    parser.add_argument("--n-threats", type=int, help="threats of the random layouts (default 2)")
+    parser.add_argument("--target-speed", type=float, help="target speed of the random layouts (default 0)")
+    parser.add_argument("--sigma", type=float, default=0.1, help="critical-area width of the reward (default 0.1)")
+    parser.add_argument("--max-steps", type=int, default=50, help="steps before truncation (default 50)")
+    parser.add_argument("--device", default="cpu", help="torch device of a model policy (default cpu)")
+    parser.add_argument("--out", metavar="RESULT.json", help="write the stapp-eval/1 result here")
+    parser.add_argument("--mcap", metavar="OUT.mcap", help="record the episodes to an MCAP file")
+
+
+def _check_output(flag: str, path: str | None) -> None:
+    """Refuse an output path that cannot be written, before any work is done."""
+    if path is None:
+        return
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f"{flag} {path}: is a directory")
+    existing = next(parent for parent in target.parents if parent.exists())
+    if not existing.is_dir():
+        raise ValueError(f"{flag} {path}: {existing} is not a directory")
+
+
+def _check_flags(args: argparse.Namespace) -> None:
+    if (args.scenarios is None) == (args.episodes is None):
+        raise ValueError("give exactly one of --scenarios FILE and --episodes N")
+    if args.scenarios is not None:
+        given = [flag for name, flag in LAYOUT_FLAGS.items() if getattr(args, name) is not None]
+        if given:
+            raise ValueError(f"{given[0]}: only with --episodes (a scenario file sets the counts itself)")
+    if args.out is not None and args.out == args.mcap:
+        raise ValueError(f"--out and --mcap: both name {args.out}")
+    _check_output("--out", args.out)
+    _check_output("--mcap", args.mcap)
+
+
+def _random_env_config(args: argparse.Namespace) -> dict:
+    return {
+        "n_uavs": 3 if args.n_uavs is None else args.n_uavs,
+        "n_targets": args.n_targets,
+        "n_threats": 2 if args.n_threats is None else args.n_threats,
+        "target_speed": 0.0 if args.target_speed is None else args.target_speed,
+        "sigma": args.sigma,
+        "max_steps": args.max_steps,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    _check_flags(args)
+    write_mcap = None
+    if args.mcap is not None:
+        from stapp_sb3.recording import write_mcap
+    scenario_set = load_scenarios(args.scenarios) if args.scenarios is not None else None
+    if scenario_set is not None:
+        env_config = scenario_env_config(scenario_set, args.sigma, args.max_steps)
+    else:
+        env_config = _random_env_config(args)
+    policy = load_policy(args.policy, raw_env(**env_config), args.seed, args.device)
+    result: EvaluationResult
+    if scenario_set is not None:
+        result = evaluate(policy, scenario_set, env_config, args.policy, args.scenarios)
+    else:
+        result = evaluate_random(policy, args.episodes, args.seed, env_config, args.policy)
+    print(format_summary(result))
+    if args.out is not None:
+        write_evaluation(args.out, result)
+        print(f"result: {args.out}")
+    if write_mcap is not None:
+        metadata = {"env_config": result.env_config, "policy": args.policy, "seed": args.seed,
+                    "scenarios": args.scenarios}
+        write_mcap(args.mcap, result.records, metadata)
+        print(f"episodes: {args.mcap}")
+    return 0
