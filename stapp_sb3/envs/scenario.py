@@ -17,10 +17,11 @@ from stapp_sb3.envs.core import TARGET_RADIUS, THREAT_RADIUS, UAV_RADIUS
 
 SCENARIO_FORMAT = "stapp-scenarios/1"
 DEFAULT_SIZES = {"agent": UAV_RADIUS, "target": TARGET_RADIUS, "threat": THREAT_RADIUS}
-# Candidates drawn at once by the rejection sampler, and whole-layout restarts before giving up.
+# Candidates drawn at once by the rejection sampler, and whole-layout restarts before giving up. At N_U = N_T = 50
+# with 4 threats the UAV phase jams in ~85% of attempts, so 200 restarts keep a failure below 1e-12.
 _CANDIDATE_BATCH = 64
 _MAX_BATCHES = 200
-_MAX_RESTARTS = 50
+_MAX_RESTARTS = 200
 
 
 class ScenarioError(ValueError):
@@ -142,7 +143,7 @@ def parse_sizes(value: Any, where: str = "sizes") -> dict[str, float]:
 def parse_layout(entry: Any, where: str = "scenario", sizes: dict[str, float] | None = None) -> Layout:
     """One entry of a scenario set (also what ``reset(options={"scenario": ...})`` takes)."""
     if isinstance(entry, Layout):
-        return entry
+        return _check_layout_arrays(entry, where)
     if not isinstance(entry, dict):
         raise ScenarioError(f"{where}: expected an object with agents, targets, threats")
     for key in ("agents", "targets", "threats"):
@@ -165,6 +166,21 @@ def parse_layout(entry: Any, where: str = "scenario", sizes: dict[str, float] | 
         if velocities.shape != targets.shape:
             raise ScenarioError(f"{where}.target_velocities: expected {len(targets)} pairs, one per target")
     return Layout(agents, targets, threats, velocities, id=scenario_id, sizes=dict(sizes or DEFAULT_SIZES))
+
+
+def _check_layout_arrays(layout: Layout, where: str) -> Layout:
+    """A ``Layout`` built in code gets the checks a file entry gets: (n, 2) finite arrays, counts that fit."""
+    for name in ("agents", "targets", "threats", "target_velocities"):
+        array = np.asarray(getattr(layout, name), dtype=np.float64)
+        if array.ndim != 2 or array.shape[1] != 2 or (not len(array) and name in ("agents", "targets")):
+            raise ScenarioError(f"{where}.{name}: expected an (n, 2) array, got shape {array.shape}")
+        if not np.isfinite(array).all():
+            raise ScenarioError(f"{where}.{name}: non-finite number")
+    if len(layout.targets) > len(layout.agents):
+        raise ScenarioError(f"{where}.targets: {len(layout.targets)} targets but only {len(layout.agents)} agents")
+    if np.shape(layout.target_velocities) != np.shape(layout.targets):
+        raise ScenarioError(f"{where}.target_velocities: expected {len(layout.targets)} pairs, one per target")
+    return layout
 
 
 @dataclass
