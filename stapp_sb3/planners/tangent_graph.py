@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse.csgraph import csgraph_from_dense, dijkstra
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 TWO_PI = 2 * np.pi
 # Relative tolerance of "touching a disc": tangent segments and tangent points lie exactly on the boundary.
@@ -57,7 +58,9 @@ class TangentGraph:
 
         ``predecessors[s, v]`` is the node after v on the shortest path from v to source s (-9999 if none).
         """
-        return dijkstra(csgraph_from_dense(self.weights), indices=sources, return_predecessors=True)
+        rows, columns = np.nonzero(np.isfinite(self.weights))
+        edges = csr_matrix((self.weights[rows, columns], (rows, columns)), shape=self.weights.shape)
+        return dijkstra(edges, indices=sources, return_predecessors=True)
 
 
 def unit(angles: np.ndarray) -> np.ndarray:
