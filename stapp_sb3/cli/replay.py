@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stapp_sb3.recording import RecordingError, ReplayedEpisode, read_mcap, render_episode
+from stapp_sb3.recording import (
+    RecordingError,
+    ReplayedEpisode,
+    read_mcap,
+    render_episode,
+)
 
 COMMAND = "replay"
 HELP = "summarise an MCAP recording per episode and render an episode to an animated GIF or PNG frames"
@@ -18,11 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def summary_table(episodes: list[ReplayedEpisode]) -> str:
-    lines = [f"{'episode':>7}  {'scenario':<14} {'steps':>5}  {'completed':<9} {'uav-uav':>7} {'uav-threat':>10} "
-             f"{'path length':>11}"]
+    header = (f"{'episode':>7}  {'scenario':<14} {'steps':>5}  {'completed':<9} {'uav-uav':>7} {'uav-threat':>10} "
+              f"{'path length':>11}")
+    lines = [header]
     for episode in episodes:
         lines.append(
-            f"{episode.index:>7}  {episode.scenario_id:<14} {episode.steps:>5}  {str(episode.completed):<9} "
+            f"{episode.index:>7}  {episode.scenario_id:<14} {episode.steps:>5}  {episode.completed!s:<9} "
             f"{int(episode.agent_agent_collisions.sum()):>7} {int(episode.agent_threat_collisions.sum()):>10} "
             f"{episode.path_lengths.sum():>11.3f}"
         )

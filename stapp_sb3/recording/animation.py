@@ -9,7 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from stapp_sb3.envs.rendering import close_figure, draw_scene, figure_to_array, new_figure
+from stapp_sb3.envs.rendering import (
+    close_figure,
+    draw_scene,
+    figure_to_array,
+    new_figure,
+)
 from stapp_sb3.recording.reader import ReplayedEpisode
 
 

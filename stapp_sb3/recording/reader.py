@@ -114,7 +114,7 @@ def _read_messages(data: bytes) -> tuple[list[tuple[str, int, Any]], str | None]
             messages.append((channel.topic, message.log_time, decoded))
     # Whatever a damaged file makes the parser raise (bad lengths, CRCs, compression, protobuf), the reading stops
     # there and what came before is kept.
-    except Exception as error:
+    except Exception as error:  # noqa: BLE001
         return messages, f"damaged after {len(messages)} messages ({_describe(error)})"
     return messages, None
 
@@ -132,7 +132,7 @@ def _summary_problem(data: bytes, message_count: int) -> str | None:
         return "summary section CRC mismatch"
     try:
         summary = make_reader(io.BytesIO(data), validate_crcs=True).get_summary()
-    except Exception as error:  # a summary the reader cannot parse is damage, whatever it raises
+    except Exception as error:  # noqa: BLE001 - a summary the reader cannot parse is damage, whatever it raises
         return f"summary section unreadable ({_describe(error)})"
     if summary is None or summary.statistics is None:
         return "no statistics in the summary section"

@@ -27,6 +27,7 @@ _RING_POINTS = 48
 _DISC_HEIGHT = 0.01
 _TARGET_HEIGHT = 0.02
 _LABEL_FONT_PX = 12.0
+_PATH_WIDTH_PX = 2.0
 
 
 def _foxglove() -> Any:
@@ -43,7 +44,7 @@ def full_env_config(env_config: dict[str, Any]) -> dict[str, Any]:
     defaults = {p.name: p.default for p in parameters if p.default is not inspect.Parameter.empty}
     unknown = set(env_config) - set(defaults)
     if unknown:
-        raise ValueError(f"metadata['env_config']: unknown env argument {sorted(unknown)[0]!r}")
+        raise ValueError(f"metadata['env_config']: unknown env argument {min(unknown)!r}")
     return {**defaults, **env_config}
 
 
@@ -89,6 +90,8 @@ class _Style:
         self.uav_size = self._vector(2 * self.radius["uav"], 2 * self.radius["uav"], 2 * self.radius["uav"])
         self.target_size = self._vector(2 * self.radius["target"], 2 * self.radius["target"], _TARGET_HEIGHT)
         self.threat_size = self._vector(2 * self.radius["threat"], 2 * self.radius["threat"], _DISC_HEIGHT)
+        self.label_height = 2 * self.radius["uav"]
+        self.origin = self.pose(0.0, 0.0)
 
     def _vector(self, x: float, y: float, z: float) -> Any:
         return self.m.Vector3(x=x, y=y, z=z)
@@ -113,7 +116,9 @@ class _EpisodeScene:
         self.targets = record.targets.tolist()
         self.covered_by = record.covered_by.tolist()
         self.episode_entry = style.m.KeyValuePair(key="episode", value=str(index))
-        self.paths: list[list[Any]] = [[] for _ in range(record.agents.shape[1])]
+        self.uav_ids = [f"uav_{i}" for i in range(record.agents.shape[1])]
+        self.target_ids = [f"target_{j}" for j in range(record.targets.shape[1])]
+        self.paths: list[list[Any]] = [[] for _ in self.uav_ids]
         self.threat_entities = [self._threat(k, x, y) for k, (x, y) in enumerate(record.threats.tolist())]
 
     def _threat(self, k: int, x: float, y: float) -> Any:
@@ -128,44 +133,53 @@ class _EpisodeScene:
             angles = np.linspace(0.0, 2 * np.pi, _RING_POINTS, endpoint=False)
             ring = [m.Point3(x=px, y=py, z=0.0) for px, py in zip(x + middle * np.cos(angles), y + middle * np.sin(angles))]
             lines.append(m.LinePrimitive(
-                type=m.LinePrimitiveLineType.LineLoop, pose=style.pose(0.0, 0.0), thickness=style.sigma,
+                type=m.LinePrimitiveLineType.LineLoop, pose=style.origin, thickness=style.sigma,
                 scale_invariant=False, points=ring, color=style.critical,
             ))
         return m.SceneEntity(
             frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=[self.episode_entry], cylinders=[disc], lines=lines
         )
 
+    def _uav(self, i: int, x: float, y: float, metadata: list[Any]) -> Any:
+        """UAV i: a sphere, its label above it and its path so far (a LineStrip)."""
+        style, m = self.style, self.style.m
+        self.paths[i].append(m.Point3(x=x, y=y, z=0.0))
+        colour = style.uav_colour(i)
+        return m.SceneEntity(
+            frame_id=topics.FRAME_ID, id=self.uav_ids[i], metadata=metadata,
+            spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=colour)],
+            texts=[m.TextPrimitive(
+                pose=style.pose(x, y, style.label_height), billboard=True, font_size=_LABEL_FONT_PX,
+                scale_invariant=True, color=style.label, text=self.uav_ids[i],
+            )],
+            lines=[m.LinePrimitive(
+                type=m.LinePrimitiveLineType.LineStrip, pose=style.origin, thickness=_PATH_WIDTH_PX,
+                scale_invariant=True, points=self.paths[i], color=colour,
+            )],
+        )
+
+    def _target(self, j: int, x: float, y: float, coverer: int, metadata: list[Any]) -> Any:
+        """Target j: a cylinder, grey when uncovered, else in the colour of the UAV covering it."""
+        style, m = self.style, self.style.m
+        return m.SceneEntity(
+            frame_id=topics.FRAME_ID, id=self.target_ids[j], metadata=metadata,
+            cylinders=[m.CylinderPrimitive(
+                pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
+                color=style.target_colour(coverer),
+            )],
+        )
+
     def update(self, step: int) -> Any:
         """The SceneUpdate of frame ``step`` (0: the layout); frames must be asked for in order."""
-        style, m = self.style, self.style.m
-        entity_metadata = [self.episode_entry, m.KeyValuePair(key="step", value=str(step))]
-        entities = []
+        m = self.style.m
+        metadata = [self.episode_entry, m.KeyValuePair(key="step", value=str(step))]
+        # Coverage is what the env reported after each step; frame 0 (the layout) shows none.
+        coverers = self.covered_by[step - 1] if step > 0 else [-1] * len(self.target_ids)
+        entities = [self._uav(i, x, y, metadata) for i, (x, y) in enumerate(self.agents[step])]
+        entities += [self._target(j, x, y, coverers[j], metadata) for j, (x, y) in enumerate(self.targets[step])]
+        entities += self.threat_entities
         # A new episode starts from an empty scene, whatever the previous one left.
         deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
-        for i, (x, y) in enumerate(self.agents[step]):
-            self.paths[i].append(m.Point3(x=x, y=y, z=0.0))
-            entities.append(m.SceneEntity(
-                frame_id=topics.FRAME_ID, id=f"uav_{i}", metadata=entity_metadata,
-                spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=style.uav_colour(i))],
-                texts=[m.TextPrimitive(
-                    pose=style.pose(x, y, 2 * style.radius["uav"]), billboard=True, font_size=_LABEL_FONT_PX,
-                    scale_invariant=True, color=style.label, text=f"uav_{i}",
-                )],
-                lines=[m.LinePrimitive(
-                    type=m.LinePrimitiveLineType.LineStrip, pose=style.pose(0.0, 0.0), thickness=2.0,
-                    scale_invariant=True, points=self.paths[i], color=style.uav_colour(i),
-                )],
-            ))
-        coverers = self.covered_by[step - 1] if step > 0 else [-1] * len(self.targets[0])
-        for j, (x, y) in enumerate(self.targets[step]):
-            entities.append(m.SceneEntity(
-                frame_id=topics.FRAME_ID, id=f"target_{j}", metadata=entity_metadata,
-                cylinders=[m.CylinderPrimitive(
-                    pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
-                    color=style.target_colour(coverers[j]),
-                )],
-            ))
-        entities.extend(self.threat_entities)
         return m.SceneUpdate(deletions=deletions, entities=entities)
 
 
@@ -175,6 +189,7 @@ def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
     r1 = record.r1.tolist()
     uu, ud = record.agent_agent_collisions.tolist(), record.agent_threat_collisions.tolist()
     covered_by = record.covered_by.tolist()
+    covered_counts = (record.covered_by >= 0).sum(axis=1).tolist()
     return [
         {
             "episode": index,
@@ -185,7 +200,7 @@ def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
             ],
             "agent_agent_collisions": uu[t],
             "agent_threat_collisions": ud[t],
-            "targets_covered": sum(coverer >= 0 for coverer in covered_by[t]),
+            "targets_covered": covered_counts[t],
             "covered_by": covered_by[t],
         }
         for t in range(record.steps)
@@ -296,9 +311,11 @@ def record_episodes(
     return records
 
 
-def env_for_scenarios(scenarios: ScenarioSet) -> raw_env:
+def env_for_scenarios(scenarios: ScenarioSet, max_steps: int | None = None) -> raw_env:
     """A MUTAPP env with the counts and sizes of a scenario set (other arguments at their defaults)."""
+    episode_limit = {} if max_steps is None else {"max_steps": max_steps}
     return raw_env(
+        **episode_limit,
         n_uavs=scenarios.n_uavs,
         n_targets=scenarios.n_targets,
         n_threats=scenarios.n_threats,
@@ -315,13 +332,14 @@ def record_scenarios(
     episodes: int | None = None,
     seed: int | None = 0,
     device: str = "cpu",
+    max_steps: int | None = None,
 ) -> list[EpisodeRecord]:
     """What ``stapp record`` does: fly a policy (a ``load_policy`` spec) on the first ``episodes`` layouts of a
-    scenario file (all if None) and write them to ``path``."""
+    scenario file (all if None) and write them to ``path``; ``max_steps`` None keeps the env's default."""
     scenarios = load_scenarios(scenarios_path)
     if episodes is not None and not 1 <= episodes <= len(scenarios):
         raise ValueError(f"--episodes {episodes}: {scenarios_path} holds {len(scenarios)} scenarios")
-    env = env_for_scenarios(scenarios)
+    env = env_for_scenarios(scenarios, max_steps)
     policy = load_policy(policy_spec, env, seed=seed, device=device)
     metadata = {"env_config": env.config, "policy": policy_spec, "seed": seed, "scenarios": os.fspath(scenarios_path)}
     return record_episodes(path, env, policy, scenarios.layouts[:episodes], metadata, seed=seed)

@@ -1,0 +1,318 @@
+"""MCAP recording: round trip, simulation time, the file's structure, damaged files, atomic writes, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stapp_sb3.cli import main
+from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.envs.scenario import load_scenarios
+from stapp_sb3.policy import RandomPolicy
+from stapp_sb3.recording import (
+    RecordingError,
+    read_mcap,
+    record_episodes,
+    render_episode,
+    topics,
+    write_mcap,
+)
+from stapp_sb3.rollout import run_episode
+
+MAX_STEPS = 12
+N_EPISODES = 3
+
+
+@pytest.fixture(scope="module")
+def scenario_file(shared_dir: Path) -> Path:
+    return shared_dir / "scenarios" / "public-n3d2.json"
+
+
+@pytest.fixture(scope="module")
+def env() -> raw_env:
+    return raw_env(n_uavs=3, n_threats=2, max_steps=MAX_STEPS, action_noise=0.01)
+
+
+@pytest.fixture(scope="module")
+def records(env: raw_env, scenario_file: Path) -> list:
+    layouts = load_scenarios(scenario_file).layouts[:N_EPISODES]
+    policy = RandomPolicy(seed=5)
+    return [run_episode(env, policy, layout, seed=5 if i == 0 else None) for i, layout in enumerate(layouts)]
+
+
+def _metadata(env: raw_env) -> dict:
+    return {"env_config": env.config, "policy": "random", "seed": 5, "scenarios": "public-n3d2.json"}
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory, env: raw_env, records: list) -> Path:
+    path = tmp_path_factory.mktemp("mcap") / "episodes.mcap"
+    write_mcap(path, records, _metadata(env))
+    return path
+
+
+def _assert_same_episode(replayed, record) -> None:
+    assert replayed.scenario_id == record.id
+    assert replayed.completed == record.completed
+    assert replayed.steps == record.steps
+    for name in ("agents", "targets", "threats", "rewards", "r1", "r2", "r3", "agent_agent_collisions",
+                 "agent_threat_collisions", "covered_by", "path_lengths"):
+        np.testing.assert_array_equal(getattr(replayed, name), getattr(record, name), err_msg=name)
+
+
+def test_round_trip_every_step(recording: Path, records: list, env: raw_env) -> None:
+    episodes = read_mcap(recording)
+    assert [episode.index for episode in episodes] == list(range(N_EPISODES))
+    for replayed, record in zip(episodes, records):
+        _assert_same_episode(replayed, record)
+        assert replayed.env_config == env.config
+        assert (replayed.policy, replayed.seed, replayed.scenarios) == ("random", 5, "public-n3d2.json")
+    # The random policy with action noise moves the UAVs at every step: a mix-up of frames would show.
+    assert all(np.all(np.diff(record.agents, axis=0) != 0) for record in records)
+
+
+def test_round_trip_matches_evaluation_trajectories(tmp_path: Path, scenario_file: Path) -> None:
+    evaluation = pytest.importorskip("stapp_sb3.evaluation", reason="stapp_sb3.evaluation has not landed")
+    scenarios = load_scenarios(scenario_file)
+    config = {**raw_env(n_uavs=3).config, "max_steps": MAX_STEPS}
+    result = evaluation.evaluate(RandomPolicy(seed=2), scenarios.layouts[:2], config, "random", str(scenario_file))
+    path = tmp_path / "evaluation.mcap"
+    write_mcap(path, result.records, {"env_config": result.env_config, "policy": result.policy, "seed": 2,
+                                      "scenarios": result.scenarios})
+    document = evaluation.evaluation_document(result)
+    for replayed, episode in zip(read_mcap(path), document["episodes"], strict=True):
+        assert replayed.scenario_id == episode["id"] and replayed.steps == episode["steps"]
+        assert replayed.agents.tolist() == episode["agents"]
+        assert replayed.targets.tolist() == episode["targets"]
+
+
+def test_log_times_are_consecutive_simulation_time(recording: Path, records: list, env: raw_env) -> None:
+    dt_ns = round(env.dt * 1e9)
+    episodes = read_mcap(recording)
+    start = 0
+    for episode, record in zip(episodes, records):
+        np.testing.assert_array_equal(episode.log_times, (start + np.arange(record.steps + 1)) * dt_ns)
+        start += record.steps + 1
+    from mcap.reader import make_reader
+
+    with open(recording, "rb") as stream:
+        log_times = [message.log_time for _, _, message in make_reader(stream).iter_messages(log_time_order=False)]
+    assert log_times == sorted(log_times), "messages are written in time order"
+    assert log_times[0] == 0 and log_times[-1] == (start - 1) * dt_ns  # simulation time, not wall-clock time
+
+
+def test_summary_and_every_message_decodes(recording: Path, records: list) -> None:
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    class Json:
+        def decoder_for(self, encoding, schema):
+            return json.loads if encoding == "json" else None
+
+    with open(recording, "rb") as stream:
+        reader = make_reader(stream, validate_crcs=True, decoder_factories=[DecoderFactory(), Json()])
+        summary = reader.get_summary()
+        decoded = [(channel.topic, message) for _, channel, _, message in reader.iter_decoded_messages()]
+        metadata = {record.name: record.metadata for record in reader.iter_metadata()}
+    frames = sum(record.steps + 1 for record in records)
+    steps = sum(record.steps for record in records)
+    assert summary.statistics.message_count == frames + steps + N_EPISODES == len(decoded)
+    assert len(summary.chunk_indexes) == N_EPISODES
+    schema_names = {summary.schemas[channel.schema_id].name: channel.topic for channel in summary.channels.values()}
+    assert schema_names == {"foxglove.SceneUpdate": "/scene", "stapp.StepMetrics": "/metrics",
+                            "stapp.Episode": "/episode"}
+    assert metadata[topics.RECORDING_METADATA]["episodes"] == str(N_EPISODES)
+    metrics = [message for topic, message in decoded if topic == "/metrics"]
+    assert metrics[0]["uavs"][1]["r2"] == records[0].r2[0, 1]
+    assert metrics[0]["targets_covered"] == int((records[0].covered_by[0] >= 0).sum())
+
+
+def test_scene_entities(recording: Path, records: list, env: raw_env) -> None:
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with open(recording, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        updates = [message for _, _, _, message in reader.iter_decoded_messages(topics="/scene")]
+    last = updates[records[0].steps]  # the last frame of episode 0
+    by_id = {entity.id: entity for entity in last.entities}
+    assert set(by_id) == {"uav_0", "uav_1", "uav_2", "target_0", "target_1", "target_2", "threat_0", "threat_1"}
+    for entity in last.entities:
+        assert {entry.key: entry.value for entry in entity.metadata}["episode"] == "0"
+        for shape in [*entity.spheres, *entity.cylinders]:
+            assert shape.pose.orientation.w == 1.0
+    uav = by_id["uav_1"]
+    assert uav.texts[0].text == "uav_1"
+    assert len(uav.lines[0].points) == records[0].steps + 1  # the path so far, as a LineStrip
+    assert uav.lines[0].type == 0
+    ring = by_id["threat_0"].lines[0]
+    assert ring.thickness == pytest.approx(env.sigma) and not ring.scale_invariant
+    assert updates[0].deletions and not last.deletions  # each episode starts from an empty scene
+
+
+def test_target_colour_shows_the_covering_uav(tmp_path: Path, env: raw_env, records: list) -> None:
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    record = dataclasses.replace(records[0], covered_by=records[0].covered_by.copy())
+    record.covered_by[0] = [2, -1, 0]
+    write_mcap(tmp_path / "covered.mcap", [record], _metadata(env))
+    with open(tmp_path / "covered.mcap", "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        frame = [message for _, _, _, message in reader.iter_decoded_messages(topics="/scene")][1]
+    colours = {e.id: e.cylinders[0].color for e in frame.entities if e.id.startswith("target")}
+    uavs = {e.id: e.spheres[0].color for e in frame.entities if e.id.startswith("uav")}
+    assert (colours["target_0"].r, colours["target_0"].g) == (uavs["uav_2"].r, uavs["uav_2"].g)
+    assert (colours["target_2"].r, colours["target_2"].g) == (uavs["uav_0"].r, uavs["uav_0"].g)
+    assert colours["target_1"].r == colours["target_1"].g == colours["target_1"].b  # uncovered: grey
+
+
+def _pymcap_cli() -> str:
+    beside_python = Path(sys.executable).with_name("pymcap-cli")
+    found = str(beside_python) if beside_python.is_file() else shutil.which("pymcap-cli")
+    if found is None:
+        pytest.skip("pymcap-cli is not installed (pip install pymcap-cli, or the dev extra)")
+    return found
+
+
+def test_independent_validator_pymcap_cli_doctor(recording: Path) -> None:
+    result = subprocess.run([_pymcap_cli(), "doctor", str(recording)], capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "passed MCAP doctor checks" in result.stdout
+    damaged = recording.with_name("damaged-for-doctor.mcap")
+    damaged.write_bytes(recording.read_bytes()[: recording.stat().st_size // 2])
+    result = subprocess.run([_pymcap_cli(), "doctor", str(damaged)], capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode != 0, "the validator must be able to fail"
+
+
+def _chunk_ends(path: Path) -> list[int]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    return sorted(chunk.chunk_start_offset + chunk.chunk_length for chunk in chunks)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.001, 0.2, 0.4, 0.6, 0.8, 0.99, 0.999])
+def test_truncated_file_lists_the_intact_episodes(tmp_path: Path, recording: Path, records: list, fraction: float) -> None:
+    data = recording.read_bytes()
+    cut = int(len(data) * fraction)
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(data[:cut])
+    with pytest.raises(RecordingError, match="truncated.mcap") as caught:
+        read_mcap(truncated)
+    # One chunk per episode: exactly the episodes whose chunk ends before the cut survive.
+    expected = sum(end <= cut for end in _chunk_ends(recording))
+    assert [episode.index for episode in caught.value.episodes] == list(range(expected))
+    for replayed, record in zip(caught.value.episodes, records):
+        _assert_same_episode(replayed, record)
+
+
+def test_every_flipped_byte_is_reported(tmp_path: Path, recording: Path, records: list) -> None:
+    data = recording.read_bytes()
+    flipped = tmp_path / "flipped.mcap"
+    chunk_ends = _chunk_ends(recording)
+    for offset in range(0, len(data), max(1, len(data) // 150)):
+        damaged = bytearray(data)
+        damaged[offset] ^= 0x5A
+        flipped.write_bytes(bytes(damaged))
+        with pytest.raises(RecordingError, match="flipped.mcap") as caught:
+            read_mcap(flipped)
+        for replayed in caught.value.episodes:  # whatever is listed is exactly what was written
+            _assert_same_episode(replayed, records[replayed.index])
+        if offset < chunk_ends[0]:
+            assert len(caught.value.episodes) <= N_EPISODES
+        else:
+            assert [e.index for e in caught.value.episodes][:1] == [0], f"episode 0 lost by a flip at {offset}"
+
+
+def test_not_an_mcap_file(tmp_path: Path) -> None:
+    path = tmp_path / "notes.mcap"
+    path.write_text("not an MCAP file\n")
+    with pytest.raises(RecordingError, match="notes.mcap") as caught:
+        read_mcap(path)
+    assert caught.value.episodes == []
+
+
+def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path: Path, env: raw_env, records: list) -> None:
+    path = tmp_path / "out.mcap"
+    path.write_bytes(b"previous content")
+    broken = dataclasses.replace(records[1], r2=records[1].r2[:2])  # fails mid-file, after episode 0 is written
+    with pytest.raises(IndexError):
+        write_mcap(path, [records[0], broken], _metadata(env))
+    with pytest.raises(ValueError, match="seed"):
+        write_mcap(path, records, {**_metadata(env), "seed": "five"})
+    with pytest.raises(ValueError, match="scenarios"):
+        write_mcap(path, records, {"env_config": env.config, "policy": "random", "seed": 1})
+    with pytest.raises(ValueError, match="unknown env argument 'n_drones'"):
+        write_mcap(path, records, {**_metadata(env), "env_config": {"n_drones": 3}})
+    assert path.read_bytes() == b"previous content"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mcap"]
+
+
+def test_private_context_sends_nothing_to_other_writers(tmp_path: Path, env: raw_env, records: list) -> None:
+    import foxglove
+    from mcap.reader import make_reader
+
+    other = tmp_path / "default-context.mcap"
+    with foxglove.open_mcap(other):  # a writer on the SDK's default context, open during the recording
+        write_mcap(tmp_path / "ours.mcap", records[:1], _metadata(env))
+    with open(other, "rb") as stream:
+        assert make_reader(stream).get_summary().statistics.message_count == 0
+
+
+def test_record_episodes_and_a_partial_env_config(tmp_path: Path, env: raw_env, scenario_file: Path) -> None:
+    layouts = load_scenarios(scenario_file).layouts[:2]
+    records = record_episodes(tmp_path / "r.mcap", env, RandomPolicy(seed=1), layouts, seed=3)
+    episodes = read_mcap(tmp_path / "r.mcap")
+    assert [e.scenario_id for e in episodes] == [layout.id for layout in layouts]
+    assert (episodes[0].policy, episodes[0].seed, episodes[0].env_config) == ("random", 3, env.config)
+    _assert_same_episode(episodes[1], records[1])
+    write_mcap(tmp_path / "partial.mcap", records, {"env_config": {"dt": 0.05}, "policy": "p", "seed": None,
+                                                    "scenarios": None})
+    replayed = read_mcap(tmp_path / "partial.mcap")[1]
+    assert replayed.env_config == {**raw_env().config, "dt": 0.05}
+    assert replayed.log_times[0] == (records[0].steps + 1) * 50_000_000
+
+
+def test_render_gif_and_png_frames(tmp_path: Path, recording: Path, records: list) -> None:
+    from PIL import Image
+
+    episode = read_mcap(recording)[1]
+    gif = render_episode(episode, tmp_path / "episode.gif")
+    with Image.open(gif) as image:
+        assert image.n_frames == records[1].steps + 1
+    folder = render_episode(episode, tmp_path / "frames")
+    assert len(list(folder.glob("frame_*.png"))) == records[1].steps + 1
+    with pytest.raises(ValueError, match=r"\.gif file or a folder"):
+        render_episode(episode, tmp_path / "episode.mp4")
+
+
+def test_cli_record_then_replay(tmp_path: Path, scenario_file: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "cli.mcap"
+    assert main(["record", "--policy", "random", "--scenarios", str(scenario_file), "--out", str(out),
+                 "--episodes", "2", "--seed", "4", "--max-steps", "6"]) == 0
+    assert "2 episodes" in capsys.readouterr().out
+    assert main(["replay", str(out), "--episode", "1", "--out", str(tmp_path / "one.gif")]) == 0
+    printed = capsys.readouterr().out
+    assert "s101-0000" in printed and "s101-0001" in printed and (tmp_path / "one.gif").is_file()
+    assert main(["replay", str(out), "--episode", "7", "--out", str(tmp_path / "x.gif")]) == 2
+    assert "--episode 7" in capsys.readouterr().err
+    assert main(["record", "--policy", "random", "--scenarios", str(scenario_file), "--out", str(out),
+                 "--episodes", "1000"]) == 2
+
+
+def test_cli_replay_of_a_truncated_file(tmp_path: Path, recording: Path, capsys: pytest.CaptureFixture) -> None:
+    truncated = tmp_path / "cut.mcap"
+    truncated.write_bytes(recording.read_bytes()[: _chunk_ends(recording)[1] + 5])
+    assert main(["replay", str(truncated)]) == 1
+    captured = capsys.readouterr()
+    assert "cut.mcap" in captured.err and "intact episodes: 0, 1" in captured.err
+    assert len(captured.out.splitlines()) == 3  # the header and the two intact episodes
