@@ -10,7 +10,11 @@ from scipy.sparse.csgraph import dijkstra
 
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import load_scenarios, random_layout
-from stapp_sb3.planners import ClassicalPlanner, geodesic_distances, optimal_total_distance
+from stapp_sb3.planners import (
+    ClassicalPlanner,
+    geodesic_distances,
+    optimal_total_distance,
+)
 from stapp_sb3.rollout import run_episode
 
 SIZES = {"agent": 0.05, "target": 0.10, "threat": 0.15}

@@ -79,9 +79,8 @@ def _random_env_config(args: argparse.Namespace) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     _check_flags(args)
-    write_mcap = None
     if args.mcap is not None:
-        from stapp_sb3.recording import write_mcap
+        import stapp_sb3.recording  # noqa: F401  (an MCAP writer that cannot load fails before any work)
     scenario_set = load_scenarios(args.scenarios) if args.scenarios is not None else None
     if scenario_set is not None:
         env_config = scenario_env_config(scenario_set, args.sigma, args.max_steps)
@@ -97,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         write_evaluation(args.out, result)
         print(f"result: {args.out}")
-    if write_mcap is not None:
+    if args.mcap is not None:
+        from stapp_sb3.recording import write_mcap
+
         metadata = {"env_config": result.env_config, "policy": args.policy, "seed": args.seed,
                     "scenarios": args.scenarios}
         write_mcap(args.mcap, result.records, metadata)
