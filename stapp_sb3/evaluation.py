@@ -148,7 +148,7 @@ def evaluate_random(
 ) -> EvaluationResult:
     """Evaluate on ``n_episodes`` random layouts drawn from ``seed`` with the env's counts and target speed."""
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
-        raise ValueError(f"--episodes: expected a positive integer, got {n_episodes!r}")
+        raise ValueError(f"n_episodes: expected a positive integer, got {n_episodes!r}")
     env = raw_env(**env_config)
     generated = generate_scenarios(
         n_episodes, seed, env.n_uavs, env.n_targets, env.n_threats, env.target_speed, prefix="eval"

@@ -56,6 +56,8 @@ def _check_output(flag: str, path: str | None) -> None:
 def _check_flags(args: argparse.Namespace) -> None:
     if (args.scenarios is None) == (args.episodes is None):
         raise ValueError("give exactly one of --scenarios FILE and --episodes N")
+    if args.episodes is not None and args.episodes < 1:
+        raise ValueError(f"--episodes: expected a positive integer, got {args.episodes}")
     if args.scenarios is not None:
         given = [flag for name, flag in LAYOUT_FLAGS.items() if getattr(args, name) is not None]
         if given:

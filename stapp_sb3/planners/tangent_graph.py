@@ -43,6 +43,7 @@ class TangentGraph:
     :param weights: (n_nodes, n_nodes) symmetric edge lengths, inf where there is no edge
     :param centres: (n_discs, 2) disc centres
     :param radius: the discs' radius
+    :param n_points: how many free points lead the node list
     """
 
     nodes: np.ndarray
@@ -58,8 +59,9 @@ class TangentGraph:
 
         ``predecessors[s, v]`` is the node after v on the shortest path from v to source s (-9999 if none).
         """
-        rows, columns = np.nonzero(np.isfinite(self.weights))
-        edges = csr_matrix((self.weights[rows, columns], (rows, columns)), shape=self.weights.shape)
+        finite = np.isfinite(self.weights)
+        row_starts = np.concatenate([[0], np.cumsum(finite.sum(axis=1))])
+        edges = csr_matrix((self.weights[finite], np.nonzero(finite)[1], row_starts), shape=self.weights.shape)
         return dijkstra(edges, indices=sources, return_predecessors=True)
 
 
