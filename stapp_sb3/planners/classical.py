@@ -77,7 +77,8 @@ class ClassicalPlanner:
         self.assignment_bonus = assignment_bonus
         # Observation layout: [velocity 2, position 2, targets 2 n_T, other UAVs 2 (n_U - 1), threats 2 n_D].
         self._targets_at = slice(4, 4 + 2 * n_targets)
-        self._threats_at = slice(4 + 2 * n_targets + 2 * (n_uavs - 1), 4 + 2 * n_targets + 2 * (n_uavs - 1) + 2 * n_threats)
+        threats_start = 4 + 2 * n_targets + 2 * (n_uavs - 1)
+        self._threats_at = slice(threats_start, threats_start + 2 * n_threats)
         self._previous_targets: np.ndarray | None = None
         self._previous_assignment = np.full(n_uavs, -1)
 
