@@ -1,0 +1,5 @@
+from stapp_sb3.maddpg.buffers import JointReplayBuffer
+from stapp_sb3.maddpg.maddpg import MADDPG, MATD3
+from stapp_sb3.maddpg.policies import MADDPGPolicy, MlpPolicy
+
+__all__ = ["MADDPG", "MATD3", "JointReplayBuffer", "MADDPGPolicy", "MlpPolicy"]

@@ -1,0 +1,100 @@
+"""Replay buffer of joint transitions: the VecEnv rows of one sub-env stored together.
+
+It takes SB3's ``ReplayBuffer.add`` arguments in the VecEnv row layout (``n_envs * n_agents`` rows, row
+``k * n_agents + i`` = sub-env k, agent i) and regroups them into (n_envs, n_agents, ...), so MADDPG's critics see
+every agent's observation and action of the same step (the tuples (x, x', a_1..a_N, r_1..r_N) of the paper).
+Time limits are handled as SB3 does (``handle_timeout_termination``): a truncated step is stored as not done.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class JointReplayBufferSamples(NamedTuple):
+    observations: th.Tensor  # (batch, n_agents, obs_dim)
+    actions: th.Tensor  # (batch, n_agents, action_dim)
+    next_observations: th.Tensor  # (batch, n_agents, obs_dim)
+    dones: th.Tensor  # (batch, 1), 1 only for a real termination
+    rewards: th.Tensor  # (batch, n_agents)
+
+
+class JointReplayBuffer(BaseBuffer):
+    """
+    :param buffer_size: capacity in VecEnv-row transitions, as SB3 counts it (so the same setting takes the same
+        memory as SB3's ``ReplayBuffer``); it keeps ``buffer_size // n_envs`` vector steps
+    :param observation_space: one agent's observation space
+    :param action_space: one agent's action space
+    :param device: where sampled tensors go
+    :param n_envs: VecEnv rows (``n_sub_envs * n_agents``)
+    :param optimize_memory_usage: not supported (must be False)
+    :param handle_timeout_termination: store time-limit ends as not done
+    :param n_agents: rows per sub-env
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        n_agents: int = 1,
+    ) -> None:
+        if optimize_memory_usage:
+            raise ValueError("optimize_memory_usage: not supported by JointReplayBuffer")
+        if n_envs % n_agents:
+            raise ValueError(f"n_envs: {n_envs} VecEnv rows is not a multiple of n_agents={n_agents}")
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.n_agents = n_agents
+        self.n_sub_envs = n_envs // n_agents
+        self.handle_timeout_termination = handle_timeout_termination
+        steps, subs = self.buffer_size, self.n_sub_envs
+        self.observations = np.zeros((steps, subs, n_agents, *self.obs_shape), dtype=observation_space.dtype)
+        self.next_observations = np.zeros_like(self.observations)
+        self.actions = np.zeros((steps, subs, n_agents, self.action_dim), dtype=action_space.dtype)
+        self.rewards = np.zeros((steps, subs, n_agents), dtype=np.float32)
+        self.dones = np.zeros((steps, subs), dtype=np.float32)
+        self.timeouts = np.zeros((steps, subs), dtype=np.float32)
+
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+            done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        subs, n = self.n_sub_envs, self.n_agents
+        self.observations[self.pos] = obs.reshape(subs, n, *self.obs_shape)
+        self.next_observations[self.pos] = next_obs.reshape(subs, n, *self.obs_shape)
+        self.actions[self.pos] = action.reshape(subs, n, self.action_dim)
+        self.rewards[self.pos] = reward.reshape(subs, n)
+        first_rows = range(0, subs * n, n)  # all agents of a sub-env end together: read agent 0's row
+        self.dones[self.pos] = done[::n]
+        if self.handle_timeout_termination:
+            self.timeouts[self.pos] = [infos[row].get("TimeLimit.truncated", False) for row in first_rows]
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
+            self.pos = 0
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> JointReplayBufferSamples:  # type: ignore[override]
+        if env is not None:
+            raise ValueError("env: VecNormalize is not supported by JointReplayBuffer")
+        upper = self.buffer_size if self.full else self.pos
+        steps = np.random.randint(0, upper, size=batch_size)
+        subs = np.random.randint(0, self.n_sub_envs, size=batch_size)
+        return self._get_samples(steps, subs)
+
+    def _get_samples(self, steps: np.ndarray, subs: np.ndarray) -> JointReplayBufferSamples:  # type: ignore[override]
+        dones = self.dones[steps, subs] * (1 - self.timeouts[steps, subs])
+        return JointReplayBufferSamples(
+            observations=self.to_torch(self.observations[steps, subs]),
+            actions=self.to_torch(self.actions[steps, subs]),
+            next_observations=self.to_torch(self.next_observations[steps, subs]),
+            dones=self.to_torch(dones[:, None]),
+            rewards=self.to_torch(self.rewards[steps, subs]),
+        )

@@ -1,0 +1,294 @@
+"""MADDPG (Lowe et al. 2017; the STAPP paper's eqs. 2-4, Algorithm 4) as a Stable-Baselines3 off-policy algorithm,
+and MATD3 (twin critics, target policy smoothing, delayed actor updates) as its configuration."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
+from torch.nn import functional as F
+
+from stapp_sb3.maddpg.buffers import JointReplayBuffer
+from stapp_sb3.maddpg.policies import CentralizedCritic, MADDPGPolicy, MlpPolicy, MultiAgentActor
+
+SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
+
+
+class MADDPG(OffPolicyAlgorithm):
+    """
+    Multi-Agent DDPG with centralized critics and decentralized actors, on a VecEnv whose rows are the agents of
+    its sub-envs (``stapp_sb3.make_vec_env``: row ``k * n_agents + i`` = sub-env k, agent i). The rows are regrouped
+    into joint transitions (``JointReplayBuffer``); actor i sees only o_i, critic i sees all observations and actions.
+
+    :param policy: "MlpPolicy" or a ``MADDPGPolicy`` class
+    :param env: the VecEnv (its ``n_uavs`` gives ``n_agents`` unless given)
+    :param learning_rate: actor learning rate (a schedule is allowed); also the critics' unless
+        ``critic_learning_rate`` is set
+    :param critic_learning_rate: critic learning rate (None: ``learning_rate``)
+    :param buffer_size: replay capacity in VecEnv-row transitions, as SB3 counts it
+    :param learning_starts: timesteps of uniform random actions before learning
+    :param batch_size: joint transitions per minibatch (S of eq. 4)
+    :param tau: polyak coefficient of the target networks
+    :param gamma: discount factor
+    :param train_freq: update the model every ``train_freq`` steps
+    :param gradient_steps: gradient steps per update
+    :param action_noise: exploration noise (N_t of Algorithm 4), one sample per row
+    :param share_actor: one actor for all agents, with a one-hot agent-index input
+    :param share_critic: one critic for all agents, with a one-hot agent-index input
+    :param n_critics: critics per agent; MATD3 takes the minimum of 2 in the target
+    :param policy_delay: critic updates per actor and target update (MATD3: 2)
+    :param target_policy_noise: std of the noise added to target actions (MATD3's smoothing; 0: none)
+    :param target_noise_clip: clip of that noise
+    :param n_agents: agents per sub-env (None: read ``n_uavs`` from the env)
+    :param stats_window_size: episodes averaged in the rollout logs
+    :param tensorboard_log: tensorboard folder (None: none)
+    :param policy_kwargs: keyword arguments of the policy (``net_arch``, ``activation_fn``, ...)
+    :param verbose: 0 none, 1 info, 2 debug
+    :param seed: seed of the random generators
+    :param device: torch device
+    :param _init_setup_model: build the networks now
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy: MADDPGPolicy
+    actor: MultiAgentActor
+    actor_target: MultiAgentActor
+    critic: CentralizedCritic
+    critic_target: CentralizedCritic
+
+    def __init__(
+        self,
+        policy: str | type[MADDPGPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        critic_learning_rate: float | Schedule | None = None,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 5_000,
+        batch_size: int = 256,
+        tau: float = 0.01,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        share_actor: bool = True,
+        share_critic: bool = True,
+        n_critics: int = 1,
+        policy_delay: int = 1,
+        target_policy_noise: float = 0.0,
+        target_noise_clip: float = 0.0,
+        n_agents: int | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=JointReplayBuffer,
+            policy_kwargs=dict(policy_kwargs or {}),
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
+            support_multi_env=True,
+        )
+        if n_agents is None and self.env is not None:
+            n_agents = int(self.env.get_attr("n_uavs", indices=[0])[0])
+        if _init_setup_model and (n_agents is None or n_agents < 1):  # load() restores n_agents itself
+            raise ValueError(f"n_agents: expected an integer >= 1 (or an env with n_uavs), got {n_agents!r}")
+        for name, value in (("n_critics", n_critics), ("policy_delay", policy_delay)):
+            if value < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+        self.n_agents = n_agents or 1
+        self.critic_learning_rate = critic_learning_rate
+        self.share_actor = share_actor
+        self.share_critic = share_critic
+        self.n_critics = n_critics
+        self.policy_delay = policy_delay
+        self.target_policy_noise = target_policy_noise
+        self.target_noise_clip = target_noise_clip
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if self.n_envs % self.n_agents:
+            raise ValueError(f"env: {self.n_envs} VecEnv rows is not a multiple of n_agents={self.n_agents}")
+        self.replay_buffer_kwargs = {"n_agents": self.n_agents}
+        self.critic_lr_schedule = FloatSchedule(
+            self.learning_rate if self.critic_learning_rate is None else self.critic_learning_rate
+        )
+        self.policy_kwargs.update(
+            n_agents=self.n_agents,
+            share_actor=self.share_actor,
+            share_critic=self.share_critic,
+            n_critics=self.n_critics,
+            critic_lr_schedule=self.critic_lr_schedule,
+        )
+        super()._setup_model()
+        self.actor = self.policy.actor
+        self.actor_target = self.policy.actor_target
+        self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        progress = self._current_progress_remaining
+        update_learning_rate(self.actor.optimizer, self.lr_schedule(progress))
+        update_learning_rate(self.critic.optimizer, self.critic_lr_schedule(progress))
+        self.logger.record("train/learning_rate", self.lr_schedule(progress))
+        actor_losses, critic_losses = [], []
+
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            replay = self.replay_buffer.sample(batch_size)  # type: ignore[union-attr]
+            # Shapes: observations (B, N, obs), actions (B, N, act), rewards (B, N), dones (B, 1).
+            with th.no_grad():
+                next_actions = self.actor_target(replay.next_observations)  # a'_j = mu'_j(o'_j), (B, N, act)
+                if self.target_policy_noise > 0:  # MATD3: target policy smoothing
+                    noise = th.randn_like(next_actions) * self.target_policy_noise
+                    next_actions = (next_actions + noise.clamp(-self.target_noise_clip, self.target_noise_clip)).clamp(-1, 1)
+                # (n_critics, B, N) -> min over critics -> (B, N); y of eq. 3
+                next_q = self.critic_target(replay.next_observations, next_actions).min(dim=0).values
+                target_q = replay.rewards + (1 - replay.dones) * self.gamma * next_q
+
+            current_q = self.critic(replay.observations, replay.actions)  # (n_critics, B, N)
+            # Eq. 3 for every agent i and critic: mean over the batch, summed over agents and critics.
+            critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="none").mean(dim=1).sum()
+            critic_losses.append(critic_loss.item())
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            if self._n_updates % self.policy_delay == 0:
+                # Eq. 4: critic i is evaluated at a_i = mu_i(o_i), the other agents' actions from the buffer.
+                policy_actions = self.actor(replay.observations)  # (B, N, act)
+                q_own = self.critic.q_with_own_actions(replay.observations, replay.actions, policy_actions)  # (B, N)
+                actor_loss = -q_own.mean(dim=0).sum()
+                actor_losses.append(actor_loss.item())
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward(inputs=list(self.actor.parameters()))  # no gradients for the critic here
+                self.actor.optimizer.step()
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if actor_losses:
+            self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], tuple[np.ndarray, ...] | None]:
+        """Actions for VecEnv rows (``n_envs * n_agents``, obs_dim), or for a PettingZoo observation dict
+        (agent name -> observation, in agent order), which gives a dict of actions back."""
+        if isinstance(observation, dict):
+            agents = list(observation)
+            rows = np.stack([observation[agent] for agent in agents])
+            actions, state = super().predict(rows, state, episode_start, deterministic)
+            return dict(zip(agents, actions)), state
+        return super().predict(observation, state, episode_start, deterministic)
+
+    def learn(
+        self: SelfMADDPG,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "MADDPG",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMADDPG:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []
+
+
+class MATD3(MADDPG):
+    """MADDPG configured as TD3 is over DDPG: twin critics (minimum in the target), target policy smoothing and
+    delayed actor updates. Arguments as :class:`MADDPG`, with the TD3 defaults."""
+
+    def __init__(
+        self,
+        policy: str | type[MADDPGPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        critic_learning_rate: float | Schedule | None = None,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 5_000,
+        batch_size: int = 256,
+        tau: float = 0.01,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        share_actor: bool = True,
+        share_critic: bool = True,
+        n_critics: int = 2,
+        policy_delay: int = 2,
+        target_policy_noise: float = 0.2,
+        target_noise_clip: float = 0.5,
+        n_agents: int | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(
+            policy, env, learning_rate, critic_learning_rate, buffer_size, learning_starts, batch_size, tau, gamma,
+            train_freq, gradient_steps, action_noise, share_actor, share_critic, n_critics, policy_delay,
+            target_policy_noise, target_noise_clip, n_agents, stats_window_size, tensorboard_log, policy_kwargs,
+            verbose, seed, device, _init_setup_model,
+        )
+
+    def learn(
+        self: SelfMADDPG,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "MATD3",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMADDPG:
+        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+
+

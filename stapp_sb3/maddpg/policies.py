@@ -1,0 +1,229 @@
+"""Networks of MADDPG/MATD3: decentralized actors and centralized critics, batched over agents.
+
+Every network family is one ``StackedMLP``: the weights of all its members (agents, and twin critics) are stacked
+on a leading axis and each layer is one batched matmul, so no Python loop over agents runs on the training path.
+With ``share_actor`` there is one actor whose input carries the agent's one-hot index; with ``share_critic`` one
+critic trunk whose N output heads are the agents' Q-values.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+
+class StackedMLP(nn.Module):
+    """``n_members`` MLPs of one shape evaluated together: (n_members, batch, in) -> (n_members, batch, out)."""
+
+    def __init__(self, n_members: int, in_dim: int, hidden: list[int], out_dim: int,
+                 activation_fn: type[nn.Module], squash_output: bool) -> None:
+        super().__init__()
+        sizes = [in_dim, *hidden, out_dim]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default initialization, per member
+            self.weights.append(nn.Parameter(th.empty(n_members, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(th.empty(n_members, 1, fan_out).uniform_(-bound, bound)))
+        self.activation = activation_fn()
+        self.squash_output = squash_output
+
+    def forward(self, inputs: th.Tensor, members: slice = slice(None), start: int = 0) -> th.Tensor:
+        """Run ``members`` from layer ``start`` on; ``start=1`` takes first-layer outputs (after activation)."""
+        hidden = inputs
+        last = len(self.weights) - 1
+        for layer in range(start, last + 1):
+            # (members, batch, fan_in) @ (members, fan_in, fan_out)
+            hidden = th.baddbmm(self.biases[layer][members], hidden, self.weights[layer][members])
+            if layer < last:
+                hidden = self.activation(hidden)
+        return th.tanh(hidden) if self.squash_output else hidden
+
+
+class MultiAgentActor(nn.Module):
+    """Deterministic actors mu_i(o_i): (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim) in [-1, 1]."""
+
+    def __init__(self, n_agents: int, obs_dim: int, action_dim: int, net_arch: list[int],
+                 activation_fn: type[nn.Module], shared: bool) -> None:
+        super().__init__()
+        self.n_agents = n_agents
+        self.shared = shared
+        in_dim = obs_dim + (n_agents if shared else 0)
+        self.net = StackedMLP(1 if shared else n_agents, in_dim, net_arch, action_dim, activation_fn, True)
+        self.register_buffer("agent_ids", th.eye(n_agents), persistent=False)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        batch = observations.shape[0]
+        if self.shared:
+            ids = self.agent_ids.expand(batch, -1, -1)
+            inputs = th.cat([observations, ids], dim=-1).reshape(1, batch * self.n_agents, -1)
+            return self.net(inputs).reshape(batch, self.n_agents, -1)
+        return self.net(observations.transpose(0, 1)).transpose(0, 1)  # (agents, batch, .) per member
+
+
+class CentralizedCritic(nn.Module):
+    """Critics Q_i(x, a_1..a_N) of eq. 3, ``n_critics`` per agent (twin critics for MATD3).
+
+    Every critic takes the joint observation x = (o_1..o_N) and the joint action in agent order. Shared: one
+    network whose N outputs are Q_1..Q_N (one head per agent on a common trunk), so a minibatch passes the trunk
+    once for all agents. Separate: N networks with one output each.
+    Input: observations (batch, N, obs_dim), actions (batch, N, action_dim). Output: (n_critics, batch, N).
+    """
+
+    def __init__(self, n_agents: int, obs_dim: int, action_dim: int, net_arch: list[int],
+                 activation_fn: type[nn.Module], shared: bool, n_critics: int) -> None:
+        super().__init__()
+        self.n_agents = n_agents
+        self.n_critics = n_critics
+        self.shared = shared
+        in_dim = n_agents * (obs_dim + action_dim)
+        members, out_dim = (n_critics, n_agents) if shared else (n_critics * n_agents, 1)
+        self.net = StackedMLP(members, in_dim, net_arch, out_dim, activation_fn, False)
+
+    def forward(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        batch, n = observations.shape[0], self.n_agents
+        inputs = th.cat([observations.reshape(batch, -1), actions.reshape(batch, -1)], dim=-1)  # (batch, in)
+        q_values = self.net(inputs.expand(self.net.weights[0].shape[0], -1, -1))
+        if self.shared:
+            return q_values  # heads are agents: (n_critics, batch, N)
+        return q_values.reshape(self.n_critics, n, batch).transpose(1, 2)  # (n_critics * N, batch, 1) -> (c, batch, N)
+
+    def q_with_own_actions(self, observations: th.Tensor, stored_actions: th.Tensor,
+                           own_actions: th.Tensor) -> th.Tensor:
+        """First critic's Q_i(x, a_1, .., a_i = own_i, .., a_N) for every agent i at once (eq. 4): the others'
+        actions stay as stored. Critic i's input differs from the stored joint input only in a_i's columns, so
+        the first layer is computed once and corrected per agent: h1_i = W x_stored + b + W_{a_i} (own_i - a_i).
+
+        :param observations: (batch, N, obs_dim)
+        :param stored_actions: (batch, N, action_dim), from the replay buffer
+        :param own_actions: (batch, N, action_dim), mu_i(o_i)
+        :return: (batch, N)
+        """
+        batch, n = observations.shape[0], self.n_agents
+        members = slice(0, 1) if self.shared else slice(0, n)  # the first critic of each agent
+        weight, bias = self.net.weights[0][members], self.net.biases[0][members]  # (M, in, H), (M, 1, H)
+        inputs = th.cat([observations.reshape(batch, -1), stored_actions.reshape(batch, -1)], dim=-1)
+        base = th.baddbmm(bias, inputs.expand(weight.shape[0], -1, -1), weight)  # (M, batch, H)
+        action_dim = stored_actions.shape[-1]
+        action_rows = weight[:, weight.shape[1] - n * action_dim:].reshape(weight.shape[0], n, action_dim, -1)
+        change = own_actions - stored_actions  # (batch, N, action_dim)
+        if self.shared:
+            # Variant i for every sample: (batch, i, H) -> trunk -> (batch, i, head j) -> head i of variant i
+            hidden = base[0][:, None] + th.einsum("bia,iah->bih", change, action_rows[0])
+            q_all = self.net(self.net.activation(hidden.reshape(1, batch * n, -1)), members, start=1)
+            return th.diagonal(q_all.reshape(batch, n, n), dim1=1, dim2=2)
+        # Member i is agent i's critic and sees only its own variant: (N, batch, H)
+        own_rows = action_rows[th.arange(n), th.arange(n)]  # (N, action_dim, H)
+        hidden = base + th.einsum("bia,iah->ibh", change, own_rows)
+        return self.net(self.net.activation(hidden), members, start=1)[..., 0].transpose(0, 1)
+
+
+class MADDPGPolicy(BasePolicy):
+    """Actors, centralized critics and their targets, for agents whose observations arrive as VecEnv rows.
+
+    ``predict`` takes rows laid out as ``make_vec_env`` lays them (row ``k * n_agents + i`` = sub-env k, agent i),
+    so the number of rows must be a multiple of ``n_agents``.
+
+    :param observation_space: one agent's observation space
+    :param action_space: one agent's action space (Box in [-1, 1])
+    :param lr_schedule: actor learning rate schedule
+    :param n_agents: agents per sub-env
+    :param net_arch: hidden layer sizes of actors and critics
+    :param activation_fn: activation between hidden layers
+    :param share_actor: one actor with an agent-index input (else one per agent)
+    :param share_critic: one critic with an agent-index input (else one per agent)
+    :param n_critics: critics per agent (2 for MATD3's clipped double Q)
+    :param critic_lr_schedule: critic learning rate schedule (None: ``lr_schedule``)
+    :param optimizer_class: optimizer of actors and critics
+    :param optimizer_kwargs: its extra keyword arguments
+    """
+
+    actor: MultiAgentActor
+    critic: CentralizedCritic
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        n_agents: int = 1,
+        net_arch: list[int] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        share_actor: bool = True,
+        share_critic: bool = True,
+        n_critics: int = 1,
+        critic_lr_schedule: Schedule | None = None,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(observation_space, action_space, optimizer_class=optimizer_class,
+                         optimizer_kwargs=optimizer_kwargs, squash_output=True)
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+            raise ValueError(f"observation_space: MADDPG needs a flat Box, got {observation_space}")
+        if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
+            raise ValueError(f"action_space: MADDPG needs a flat Box, got {action_space}")
+        self.n_agents = n_agents
+        self.net_arch = list(net_arch) if net_arch is not None else [128, 128]
+        self.activation_fn = activation_fn
+        self.share_actor = share_actor
+        self.share_critic = share_critic
+        self.n_critics = n_critics
+        self.critic_lr_schedule = critic_lr_schedule
+        obs_dim, action_dim = observation_space.shape[0], action_space.shape[0]
+        actor_args = (n_agents, obs_dim, action_dim, self.net_arch, activation_fn, share_actor)
+        critic_args = (n_agents, obs_dim, action_dim, self.net_arch, activation_fn, share_critic, n_critics)
+        self.actor = MultiAgentActor(*actor_args)
+        self.actor_target = MultiAgentActor(*actor_args)
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self.critic = CentralizedCritic(*critic_args)
+        self.critic_target = CentralizedCritic(*critic_args)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.actor_target.requires_grad_(False)
+        self.critic_target.requires_grad_(False)
+        self.actor.optimizer = self.optimizer_class(  # type: ignore[assignment]
+            self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.critic.optimizer = self.optimizer_class(  # type: ignore[assignment]
+            self.critic.parameters(), lr=(critic_lr_schedule or lr_schedule)(1), **self.optimizer_kwargs
+        )
+        self.set_training_mode(False)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            n_agents=self.n_agents,
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            share_actor=self.share_actor,
+            share_critic=self.share_critic,
+            n_critics=self.n_critics,
+            critic_lr_schedule=self.critic_lr_schedule,
+            lr_schedule=self._dummy_schedule,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    def forward(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
+        return self._predict(observation, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        rows = observation.shape[0]  # type: ignore[union-attr]
+        if rows % self.n_agents:
+            raise ValueError(f"observation: {rows} rows is not a multiple of n_agents={self.n_agents}")
+        joint = observation.reshape(rows // self.n_agents, self.n_agents, -1)  # type: ignore[union-attr]
+        return self.actor(joint).reshape(rows, -1)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.actor.train(mode)
+        self.critic.train(mode)
+        self.training = mode
+
+
+MlpPolicy = MADDPGPolicy
