@@ -130,7 +130,7 @@ def test_summary_and_every_message_decodes(recording: Path, records: list) -> No
                             "stapp.Episode": "/episode"}
     assert metadata[topics.RECORDING_METADATA]["episodes"] == str(N_EPISODES)
     metrics = [message for topic, message in decoded if topic == "/metrics"]
-    assert metrics[0]["uavs"][1]["r2"] == records[0].r2[0, 1]
+    assert metrics[0]["r2"][1] == records[0].r2[0, 1] and metrics[0]["reward"][2] == records[0].rewards[0, 2]
     assert metrics[0]["targets_covered"] == int((records[0].covered_by[0] >= 0).sum())
 
 
@@ -152,8 +152,9 @@ def test_scene_entities(recording: Path, records: list, env: raw_env) -> None:
     assert uav.texts[0].text == "uav_1"
     assert len(uav.lines[0].points) == records[0].steps + 1  # the path so far, as a LineStrip
     assert uav.lines[0].type == 0
-    ring = by_id["threat_0"].lines[0]
-    assert ring.thickness == pytest.approx(env.sigma) and not ring.scale_invariant
+    disc, critical_area = by_id["threat_0"].cylinders  # the critical area shows as a ring of width sigma
+    assert critical_area.size.x - disc.size.x == pytest.approx(2 * env.sigma)
+    assert critical_area.color.a < disc.color.a and critical_area.size.z < disc.size.z
     assert updates[0].deletions and not last.deletions  # each episode starts from an empty scene
 
 

@@ -146,22 +146,24 @@ def _entity_kind_index(entity_id: str) -> tuple[str, int]:
     return kind, int(index)
 
 
-def _scene_positions(update: Any) -> tuple[dict[str, str], dict[str, list[list[float]]]]:
-    """The metadata of a SceneUpdate's UAV entities, and entity positions by kind (uav, target, threat) in index order."""
+def _scene_episode(update: Any) -> int:
+    """The episode a SceneUpdate belongs to, from its first entity's metadata."""
+    return int({entry.key: entry.value for entry in update.entities[0].metadata}["episode"])
+
+
+def _scene_positions(update: Any) -> dict[str, list[list[float]]]:
+    """Entity positions of a SceneUpdate by kind (uav, target, threat), in index order."""
     by_kind: dict[str, dict[int, list[float]]] = {"uav": {}, "target": {}, "threat": {}}
-    metadata: dict[str, str] = {}
     for entity in update.entities:
         kind, index = _entity_kind_index(entity.id)
         shape = entity.spheres[0] if kind == "uav" else entity.cylinders[0]
         by_kind[kind][index] = [shape.pose.position.x, shape.pose.position.y]
-        if kind == "uav":
-            metadata = {entry.key: entry.value for entry in entity.metadata}
-    return metadata, {kind: [found[i] for i in sorted(found)] for kind, found in by_kind.items()}
+    return {kind: [found[i] for i in sorted(found)] for kind, found in by_kind.items()}
 
 
 def _episode(header: dict[str, Any], frames: dict[int, tuple[int, Any]], metrics: dict[int, dict]) -> ReplayedEpisode:
     steps = header["steps"]
-    positions = [_scene_positions(frames[t][1])[1] for t in range(steps + 1)]
+    positions = [_scene_positions(frames[t][1]) for t in range(steps + 1)]
     steps_metrics = [metrics[t] for t in range(1, steps + 1)]
     n_uavs = len(positions[0]["uav"])
     return ReplayedEpisode(
@@ -172,10 +174,10 @@ def _episode(header: dict[str, Any], frames: dict[int, tuple[int, Any]], metrics
         targets=np.array([frame["target"] for frame in positions], dtype=np.float64).reshape(steps + 1, -1, 2),
         threats=np.array(positions[0]["threat"], dtype=np.float64).reshape(-1, 2),
         log_times=np.array([frames[t][0] for t in range(steps + 1)], dtype=np.int64),
-        rewards=np.array([[u["reward"] for u in m["uavs"]] for m in steps_metrics]).reshape(steps, n_uavs),
+        rewards=np.array([m["reward"] for m in steps_metrics], dtype=np.float64).reshape(steps, n_uavs),
         r1=np.array([m["r1"] for m in steps_metrics], dtype=np.float64),
-        r2=np.array([[u["r2"] for u in m["uavs"]] for m in steps_metrics]).reshape(steps, n_uavs),
-        r3=np.array([[u["r3"] for u in m["uavs"]] for m in steps_metrics]).reshape(steps, n_uavs),
+        r2=np.array([m["r2"] for m in steps_metrics], dtype=np.float64).reshape(steps, n_uavs),
+        r3=np.array([m["r3"] for m in steps_metrics], dtype=np.float64).reshape(steps, n_uavs),
         agent_agent_collisions=np.array([m["agent_agent_collisions"] for m in steps_metrics], dtype=np.int64),
         agent_threat_collisions=np.array([m["agent_threat_collisions"] for m in steps_metrics], dtype=np.int64),
         covered_by=np.array([m["covered_by"] for m in steps_metrics], dtype=np.int64).reshape(steps, -1),
@@ -188,10 +190,21 @@ def _episode(header: dict[str, Any], frames: dict[int, tuple[int, Any]], metrics
     )
 
 
+def _frames_by_step(header: dict[str, Any], scenes: list[tuple[int, Any]]) -> dict[int, tuple[int, Any]]:
+    """An episode's SceneUpdates by step, the step being the log time's offset from the episode's start."""
+    frames = {}
+    for log_time, update in scenes:
+        step, remainder = divmod(log_time - header["start_time_ns"], header["dt_ns"])
+        if remainder:
+            raise ValueError(f"episode {header['episode']}: a frame at {log_time} ns, between two steps")
+        frames[step] = (log_time, update)
+    return frames
+
+
 def _episodes(messages: list[tuple[str, int, Any]]) -> tuple[list[ReplayedEpisode], list[int]]:
     """The intact episodes, and the indices of those with a header but missing frames or steps."""
     headers: dict[int, dict[str, Any]] = {}
-    frames: dict[int, dict[int, tuple[int, Any]]] = {}
+    scenes: dict[int, list[tuple[int, Any]]] = {}
     metrics: dict[int, dict[int, dict]] = {}
     for topic, log_time, decoded in messages:
         if topic == topics.EPISODE_TOPIC:
@@ -199,15 +212,15 @@ def _episodes(messages: list[tuple[str, int, Any]]) -> tuple[list[ReplayedEpisod
                 raise ValueError(f"episode header of format {decoded.get('format')!r}, expected {topics.FORMAT!r}")
             headers[decoded["episode"]] = decoded
         elif topic == topics.SCENE_TOPIC:
-            metadata, _ = _scene_positions(decoded)
-            frames.setdefault(int(metadata["episode"]), {})[int(metadata["step"])] = (log_time, decoded)
+            scenes.setdefault(_scene_episode(decoded), []).append((log_time, decoded))
         elif topic == topics.METRICS_TOPIC:
             metrics.setdefault(decoded["episode"], {})[decoded["step"]] = decoded
     intact, incomplete = [], []
     for index in sorted(headers):
         steps = headers[index]["steps"]
-        if set(frames.get(index, {})) == set(range(steps + 1)) and set(metrics.get(index, {})) == set(range(1, steps + 1)):
-            intact.append(_episode(headers[index], frames[index], metrics[index]))
+        frames = _frames_by_step(headers[index], scenes.get(index, []))
+        if set(frames) == set(range(steps + 1)) and set(metrics.get(index, {})) == set(range(1, steps + 1)):
+            intact.append(_episode(headers[index], frames, metrics[index]))
         else:
             incomplete.append(index)
     return intact, incomplete

@@ -3,7 +3,8 @@
 Time layout: every message's ``log_time`` is simulation time in nanoseconds, never wall-clock time. Frame t of an
 episode (t = 0 the layout, t = 1..steps after each step) is logged at ``(start_step + t) * dt_ns``; the first episode
 has ``start_step = 0`` and each next one starts one step after the previous one's last frame, so episodes follow
-each other without overlap.
+each other without overlap. A frame's step is therefore ``(log_time - start_time_ns) / dt_ns``, with both numbers
+from the episode's ``/episode`` header; every ``/scene`` entity carries its episode in its metadata (key ``episode``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ RECORDING_METADATA = "stapp.recording"
 
 _NUMBER = {"type": "number"}
 _INTEGER = {"type": "integer"}
+_PER_UAV = {"type": "array", "items": _NUMBER}
 
 METRICS_SCHEMA = {
     "title": "stapp.StepMetrics",
@@ -25,14 +27,10 @@ METRICS_SCHEMA = {
     "properties": {
         "episode": _INTEGER,
         "step": _INTEGER,
-        "r1": {**_NUMBER, "description": "shared coverage term"},
-        "uavs": {
-            "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {"reward": _NUMBER, "r1": _NUMBER, "r2": _NUMBER, "r3": _NUMBER},
-            },
-        },
+        "reward": {**_PER_UAV, "description": "each UAV's reward"},
+        "r1": {**_NUMBER, "description": "coverage term, shared by all UAVs"},
+        "r2": {**_PER_UAV, "description": "each UAV's UAV-UAV avoidance term"},
+        "r3": {**_PER_UAV, "description": "each UAV's threat avoidance term"},
         "agent_agent_collisions": {**_INTEGER, "description": "UAV-UAV pairs in real collision this step"},
         "agent_threat_collisions": {**_INTEGER, "description": "UAV-threat pairs in real collision this step"},
         "targets_covered": _INTEGER,

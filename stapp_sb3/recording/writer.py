@@ -23,9 +23,10 @@ from stapp_sb3.policy import Policy, load_policy
 from stapp_sb3.recording import topics
 from stapp_sb3.rollout import EpisodeRecord, run_episode
 
-_RING_POINTS = 48
 _DISC_HEIGHT = 0.01
 _TARGET_HEIGHT = 0.02
+# Compact, and refusing NaN (which would make invalid JSON); no circularity check for these flat messages.
+_JSON = json.JSONEncoder(separators=(",", ":"), check_circular=False, allow_nan=False)
 _LABEL_FONT_PX = 12.0
 _PATH_WIDTH_PX = 2.0
 
@@ -90,6 +91,8 @@ class _Style:
         self.uav_size = self._vector(2 * self.radius["uav"], 2 * self.radius["uav"], 2 * self.radius["uav"])
         self.target_size = self._vector(2 * self.radius["target"], 2 * self.radius["target"], _TARGET_HEIGHT)
         self.threat_size = self._vector(2 * self.radius["threat"], 2 * self.radius["threat"], _DISC_HEIGHT)
+        critical_diameter = 2 * (self.radius["threat"] + self.sigma)
+        self.critical_size = self._vector(critical_diameter, critical_diameter, _DISC_HEIGHT / 2)
         self.label_height = 2 * self.radius["uav"]
         self.origin = self.pose(0.0, 0.0)
 
@@ -115,38 +118,36 @@ class _EpisodeScene:
         self.agents = record.agents.tolist()
         self.targets = record.targets.tolist()
         self.covered_by = record.covered_by.tolist()
-        self.episode_entry = style.m.KeyValuePair(key="episode", value=str(index))
+        # Every entity carries its episode; the frame's step is its log time (see topics.py).
+        self.metadata = [style.m.KeyValuePair(key="episode", value=str(index))]
         self.uav_ids = [f"uav_{i}" for i in range(record.agents.shape[1])]
         self.target_ids = [f"target_{j}" for j in range(record.targets.shape[1])]
         self.paths: list[list[Any]] = [[] for _ in self.uav_ids]
+        self.previous_targets: list[tuple[Any, Any]] = [(None, None) for _ in self.target_ids]
         self.threat_entities = [self._threat(k, x, y) for k, (x, y) in enumerate(record.threats.tolist())]
 
     def _threat(self, k: int, x: float, y: float) -> Any:
+        """Threat k: an opaque disc, over a thinner translucent one sigma wider, which shows as the critical-area
+        ring of width sigma around it."""
         style, m = self.style, self.style.m
-        disc = m.CylinderPrimitive(
+        discs = [m.CylinderPrimitive(
             pose=style.pose(x, y), size=style.threat_size, bottom_scale=1.0, top_scale=1.0, color=style.threat
-        )
-        lines = []
+        )]
         if style.sigma > 0:
-            # The critical area: a ring between the threat's edge and sigma beyond it.
-            middle = style.radius["threat"] + style.sigma / 2
-            angles = np.linspace(0.0, 2 * np.pi, _RING_POINTS, endpoint=False)
-            ring = [m.Point3(x=px, y=py, z=0.0) for px, py in zip(x + middle * np.cos(angles), y + middle * np.sin(angles))]
-            lines.append(m.LinePrimitive(
-                type=m.LinePrimitiveLineType.LineLoop, pose=style.origin, thickness=style.sigma,
-                scale_invariant=False, points=ring, color=style.critical,
+            discs.append(m.CylinderPrimitive(
+                pose=style.pose(x, y), size=style.critical_size, bottom_scale=1.0, top_scale=1.0, color=style.critical
             ))
         return m.SceneEntity(
-            frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=[self.episode_entry], cylinders=[disc], lines=lines
+            frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=self.metadata, cylinders=discs
         )
 
-    def _uav(self, i: int, x: float, y: float, metadata: list[Any]) -> Any:
+    def _uav(self, i: int, x: float, y: float) -> Any:
         """UAV i: a sphere, its label above it and its path so far (a LineStrip)."""
         style, m = self.style, self.style.m
         self.paths[i].append(m.Point3(x=x, y=y, z=0.0))
         colour = style.uav_colour(i)
         return m.SceneEntity(
-            frame_id=topics.FRAME_ID, id=self.uav_ids[i], metadata=metadata,
+            frame_id=topics.FRAME_ID, id=self.uav_ids[i], metadata=self.metadata,
             spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=colour)],
             texts=[m.TextPrimitive(
                 pose=style.pose(x, y, style.label_height), billboard=True, font_size=_LABEL_FONT_PX,
@@ -158,25 +159,32 @@ class _EpisodeScene:
             )],
         )
 
-    def _target(self, j: int, x: float, y: float, coverer: int, metadata: list[Any]) -> Any:
-        """Target j: a cylinder, grey when uncovered, else in the colour of the UAV covering it."""
+    def _target(self, j: int, x: float, y: float, coverer: int) -> Any:
+        """Target j: a cylinder, grey when uncovered, else in the colour of the UAV covering it.
+
+        Static targets rarely change coverage, so the previous frame's entity is reused while nothing changed.
+        """
+        key = (x, y, coverer)
+        if self.previous_targets[j][0] == key:
+            return self.previous_targets[j][1]
         style, m = self.style, self.style.m
-        return m.SceneEntity(
-            frame_id=topics.FRAME_ID, id=self.target_ids[j], metadata=metadata,
+        entity = m.SceneEntity(
+            frame_id=topics.FRAME_ID, id=self.target_ids[j], metadata=self.metadata,
             cylinders=[m.CylinderPrimitive(
                 pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
                 color=style.target_colour(coverer),
             )],
         )
+        self.previous_targets[j] = (key, entity)
+        return entity
 
     def update(self, step: int) -> Any:
         """The SceneUpdate of frame ``step`` (0: the layout); frames must be asked for in order."""
         m = self.style.m
-        metadata = [self.episode_entry, m.KeyValuePair(key="step", value=str(step))]
         # Coverage is what the env reported after each step; frame 0 (the layout) shows none.
         coverers = self.covered_by[step - 1] if step > 0 else [-1] * len(self.target_ids)
-        entities = [self._uav(i, x, y, metadata) for i, (x, y) in enumerate(self.agents[step])]
-        entities += [self._target(j, x, y, coverers[j], metadata) for j, (x, y) in enumerate(self.targets[step])]
+        entities = [self._uav(i, x, y) for i, (x, y) in enumerate(self.agents[step])]
+        entities += [self._target(j, x, y, coverers[j]) for j, (x, y) in enumerate(self.targets[step])]
         entities += self.threat_entities
         # A new episode starts from an empty scene, whatever the previous one left.
         deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
@@ -184,26 +192,19 @@ class _EpisodeScene:
 
 
 def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
-    """The ``/metrics`` messages of an episode, one per step (steps 1..steps)."""
-    rewards, r2, r3 = record.rewards.tolist(), record.r2.tolist(), record.r3.tolist()
-    r1 = record.r1.tolist()
-    uu, ud = record.agent_agent_collisions.tolist(), record.agent_threat_collisions.tolist()
-    covered_by = record.covered_by.tolist()
+    """The ``/metrics`` messages of an episode, one per step (steps 1..steps); per-UAV values are lists by UAV."""
     covered_counts = (record.covered_by >= 0).sum(axis=1).tolist()
+    columns = zip(
+        record.rewards.tolist(), record.r1.tolist(), record.r2.tolist(), record.r3.tolist(),
+        record.agent_agent_collisions.tolist(), record.agent_threat_collisions.tolist(), covered_counts,
+        record.covered_by.tolist(),
+    )
     return [
         {
-            "episode": index,
-            "step": t + 1,
-            "r1": r1[t],
-            "uavs": [
-                {"reward": rewards[t][i], "r1": r1[t], "r2": r2[t][i], "r3": r3[t][i]} for i in range(len(rewards[t]))
-            ],
-            "agent_agent_collisions": uu[t],
-            "agent_threat_collisions": ud[t],
-            "targets_covered": covered_counts[t],
-            "covered_by": covered_by[t],
+            "episode": index, "step": step, "reward": reward, "r1": r1, "r2": r2, "r3": r3,
+            "agent_agent_collisions": uu, "agent_threat_collisions": ud, "targets_covered": covered, "covered_by": by,
         }
-        for t in range(record.steps)
+        for step, (reward, r1, r2, r3, uu, ud, covered, by) in enumerate(columns, start=1)
     ]
 
 
@@ -227,7 +228,12 @@ class _Channels:
     def __init__(self) -> None:
         foxglove = _foxglove()
         self.context = foxglove.Context()
-        self.scene = foxglove.channels.SceneUpdateChannel(topics.SCENE_TOPIC, context=self.context)
+        # SceneUpdates go out as their own encode() on a channel with their own schema: the same bytes and schema
+        # as SceneUpdateChannel, at half its logging cost (measured in benchmarks/mcap_write.py's development).
+        scene_update = foxglove.messages.SceneUpdate
+        self.scene = foxglove.Channel(
+            topics.SCENE_TOPIC, schema=scene_update.get_schema(), message_encoding="protobuf", context=self.context
+        )
         self.metrics = foxglove.Channel(topics.METRICS_TOPIC, schema=topics.METRICS_SCHEMA, context=self.context)
         self.episode = foxglove.Channel(topics.EPISODE_TOPIC, schema=topics.EPISODE_SCHEMA, context=self.context)
 
@@ -237,14 +243,14 @@ class _Channels:
 
     def log_episode(self, style: _Style, index: int, record: EpisodeRecord, start_time_ns: int, dt_ns: int,
                     run: dict[str, Any]) -> None:
-        self.episode.log(_episode_header(index, record, start_time_ns, dt_ns, run), log_time=start_time_ns)
+        self.episode.log(_JSON.encode(_episode_header(index, record, start_time_ns, dt_ns, run)), log_time=start_time_ns)
         scene = _EpisodeScene(style, index, record)
         metrics = _step_metrics(index, record)
         for step in range(record.steps + 1):
             log_time = start_time_ns + step * dt_ns
-            self.scene.log(scene.update(step), log_time=log_time)
+            self.scene.log(scene.update(step).encode(), log_time=log_time)
             if step > 0:
-                self.metrics.log(metrics[step - 1], log_time=log_time)
+                self.metrics.log(_JSON.encode(metrics[step - 1]), log_time=log_time)
 
 
 def _write(path: str, records: Sequence[EpisodeRecord], run: dict[str, Any]) -> None:
