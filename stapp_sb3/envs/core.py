@@ -26,10 +26,9 @@ def cap_speed(actions: np.ndarray, max_speed: float) -> np.ndarray:
     :param actions: (n_uavs, 2) actions
     :return: (n_uavs, 2) velocities
     """
-    velocities = max_speed * actions
-    speed = np.sqrt(np.einsum("ij,ij->i", velocities, velocities))
-    scale = np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
-    return velocities * scale[:, None]
+    # v = max_speed * a / max(1, |a|): the same as scaling max_speed * a down to norm max_speed.
+    norm = np.hypot(actions[:, 0], actions[:, 1])
+    return actions * (max_speed / np.maximum(1.0, norm))[:, None]
 
 
 def move_targets(positions: np.ndarray, velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +50,7 @@ def move_targets(positions: np.ndarray, velocities: np.ndarray, dt: float) -> tu
 def pair_distances(from_positions: np.ndarray, to_positions: np.ndarray) -> np.ndarray:
     """Euclidean distances, (n_from, 2) x (n_to, 2) -> (n_from, n_to)."""
     delta = to_positions[None, :, :] - from_positions[:, None, :]
-    return np.sqrt(np.einsum("ijk,ijk->ij", delta, delta))
+    return np.hypot(delta[..., 0], delta[..., 1])
 
 
 class StepTerms(NamedTuple):
@@ -72,6 +71,86 @@ class StepTerms(NamedTuple):
     task_complete: bool
 
 
+class StepRules:
+    """The spec's distance thresholds laid over the columns of a UAV-to-entity distance matrix.
+
+    Columns are the stacked entities ``[targets, UAVs, threats]``, rows the UAVs. Built once per configuration,
+    so that a step costs a handful of whole-matrix operations.
+    """
+
+    def __init__(
+        self,
+        n_uavs: int,
+        n_targets: int,
+        n_threats: int,
+        sigma: float,
+        uav_radius: float = UAV_RADIUS,
+        target_radius: float = TARGET_RADIUS,
+        threat_radius: float = THREAT_RADIUS,
+    ) -> None:
+        if not sigma >= 0:
+            raise ValueError(f"sigma: expected a non-negative number, got {sigma!r}")
+        if n_targets < 1:
+            raise ValueError(f"n_targets: expected at least one target, got {n_targets}")
+        self.n_targets = n_targets
+        self.target_radius = target_radius
+        n_entities = n_targets + n_uavs + n_threats
+        uav_columns = slice(n_targets, n_targets + n_uavs)
+        threat_columns = slice(n_targets + n_uavs, n_entities)
+        own_column = (np.arange(n_uavs), n_targets + np.arange(n_uavs))
+        # (n_uavs, n_entities) outer radius of each critical ring and each real-collision distance. -inf marks
+        # a pair that never counts (targets, and each UAV's own column): d - (-inf) = inf, and d < -inf is False.
+        self.rings = np.full((n_uavs, n_entities), -np.inf)
+        self.rings[:, uav_columns] = 2 * uav_radius + sigma
+        self.rings[:, threat_columns] = uav_radius + threat_radius + sigma
+        self.rings[own_column] = -np.inf
+        self.contact_distances = np.full((n_uavs, n_entities), -np.inf)
+        self.contact_distances[:, uav_columns] = 2 * uav_radius
+        self.contact_distances[:, threat_columns] = uav_radius + threat_radius
+        self.contact_distances[own_column] = -np.inf
+        # (n_entities, 2) column selector: a product with it sums the UAV columns and the threat columns at once.
+        self.by_kind = np.zeros((n_entities, 2), dtype=np.int64)
+        self.by_kind[uav_columns, 0] = 1
+        self.by_kind[threat_columns, 1] = 1
+
+    def terms(self, distances: np.ndarray) -> StepTerms:
+        """Reward terms (paper Algorithms 1-3), real collisions (eq. 5) and completion.
+
+        :param distances: (n_uavs, n_entities) centre distances from each UAV to ``[targets, UAVs, threats]``
+        """
+        uav_to_target = distances[:, : self.n_targets]
+        # ufunc reductions are called directly: ndarray.sum/min add a Python layer that costs more than these sums.
+        # Algorithm 1: r1 = -sum_j min_i d(U_i, T_j), shared by all UAVs.
+        nearest = np.minimum.reduce(uav_to_target, axis=0)
+        r1 = -float(np.add.reduce(nearest))
+        # Most steps have no pair inside a critical ring (real collisions are inside too, as sigma >= 0): all zeros.
+        if np.count_nonzero(distances < self.rings):
+            # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij), r3_i = -sum_k max(0, r_U + r_D
+            # + sigma - d_ik), as sums of min(0, d - ring): (n_uavs, n_entities) @ (n_entities, 2) -> [r2, r3].
+            r2_r3 = np.minimum(0.0, distances - self.rings) @ self.by_kind
+            collisions = (distances < self.contact_distances) @ self.by_kind  # (n_uavs, 2): UAV-UAV, UAV-threat
+            agent_agent_collisions, agent_threat_collisions = np.add.reduce(collisions, axis=0).tolist()
+        else:
+            r2_r3 = np.zeros((len(distances), 2))
+            collisions = np.zeros((len(distances), 2), dtype=np.int64)
+            agent_agent_collisions = agent_threat_collisions = 0
+        if np.count_nonzero(nearest < self.target_radius):
+            covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
+        else:
+            covered_by, task_complete = np.full(self.n_targets, -1), False
+        return StepTerms(
+            r1,
+            r2_r3[:, 0],
+            r2_r3[:, 1],
+            collisions[:, 0],
+            collisions[:, 1],
+            agent_agent_collisions // 2,  # each UAV-UAV pair was counted by both UAVs
+            agent_threat_collisions,
+            covered_by,
+            task_complete,
+        )
+
+
 def step_terms(
     uav_to_target: np.ndarray,
     uav_to_uav: np.ndarray,
@@ -81,36 +160,23 @@ def step_terms(
     target_radius: float = TARGET_RADIUS,
     threat_radius: float = THREAT_RADIUS,
 ) -> StepTerms:
-    """Reward terms (paper Algorithms 1-3), real collisions (eq. 5) and completion, from distance matrices.
+    """``StepRules.terms`` from the three distance matrices (for one-off use; an env keeps its ``StepRules``).
 
     :param uav_to_target: (n_uavs, n_targets) centre distances
     :param uav_to_uav: (n_uavs, n_uavs) centre distances (diagonal ignored)
     :param uav_to_threat: (n_uavs, n_threats) centre distances
     :param sigma: critical-area width
     """
-    n_uavs = uav_to_uav.shape[0]
-    # Algorithm 1: r1 = -sum_j min_i d(U_i, T_j), shared by all UAVs.
-    r1 = -float(uav_to_target.min(axis=0).sum()) if uav_to_target.size else 0.0
-    # Algorithm 2: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij). The diagonal is pushed out of range.
-    others = uav_to_uav + np.diag(np.full(n_uavs, np.inf))
-    r2 = -np.maximum(0.0, 2 * uav_radius + sigma - others).sum(axis=1)
-    # Algorithm 3: r3_i = -sum_k max(0, r_U + r_D + sigma - d_ik).
-    r3 = -np.maximum(0.0, uav_radius + threat_radius + sigma - uav_to_threat).sum(axis=1)
-
-    uav_collisions = (others < 2 * uav_radius).sum(axis=1)
-    threat_collisions = (uav_to_threat < uav_radius + threat_radius).sum(axis=1)
-    covered_by, task_complete = assign_coverage(uav_to_target < target_radius, uav_to_target)
-    return StepTerms(
-        r1=r1,
-        r2=r2,
-        r3=r3,
-        uav_collisions=uav_collisions,
-        threat_collisions=threat_collisions,
-        agent_agent_collisions=int(uav_collisions.sum()) // 2,
-        agent_threat_collisions=int(threat_collisions.sum()),
-        covered_by=covered_by,
-        task_complete=task_complete,
+    rules = StepRules(
+        uav_to_uav.shape[0],
+        uav_to_target.shape[1],
+        uav_to_threat.shape[1],
+        sigma,
+        uav_radius,
+        target_radius,
+        threat_radius,
     )
+    return rules.terms(np.concatenate([uav_to_target, uav_to_uav, uav_to_threat], axis=1))
 
 
 def assign_coverage(covers: np.ndarray, uav_to_target: np.ndarray) -> tuple[np.ndarray, bool]:

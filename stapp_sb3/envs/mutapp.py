@@ -82,9 +82,10 @@ from stapp_sb3.envs.core import (
     TARGET_RADIUS,
     THREAT_RADIUS,
     UAV_RADIUS,
+    StepRules,
+    StepTerms,
     cap_speed,
     move_targets,
-    step_terms,
 )
 from stapp_sb3.envs.scenario import Layout, ScenarioError, parse_layout, random_layout
 
@@ -178,22 +179,23 @@ class raw_env(ParallelEnv, EzPickle):
         }
         n_entities = self.n_targets + self.n_uavs + self.n_threats
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(2 * n_entities + 2 * self.n_uavs,), dtype=np.float32)
-        # Entities are stacked as [targets, UAVs, threats]; row i of _observed picks what UAV i sees, skipping itself.
+        # Entities are stacked as [targets, UAVs, threats]. Row i of the (n_uavs, n_entities, 2) offsets holds what
+        # UAV i sees; _observed indexes those offsets flattened to (n_uavs * n_entities, 2), skipping UAV i itself.
         uav_columns = self.n_targets + np.arange(self.n_uavs)
-        self._observed = np.array(
-            [
-                np.concatenate(
-                    [
-                        np.arange(self.n_targets),
-                        np.delete(uav_columns, i),
-                        self.n_targets + self.n_uavs + np.arange(self.n_threats),
-                    ]
-                )
-                for i in range(self.n_uavs)
-            ],
-            dtype=np.intp,
-        ).reshape(self.n_uavs, -1)
-        self._rows = np.arange(self.n_uavs)[:, None]
+        seen = [
+            np.concatenate(
+                [
+                    np.arange(self.n_targets),
+                    np.delete(uav_columns, i),
+                    self.n_targets + self.n_uavs + np.arange(self.n_threats),
+                ]
+            )
+            for i in range(self.n_uavs)
+        ]
+        self._observed = (np.arange(self.n_uavs)[:, None] * n_entities + np.array(seen, dtype=np.intp)).ravel()
+        self._rules = StepRules(
+            self.n_uavs, self.n_targets, self.n_threats, self.sigma, *(self.sizes[k] for k in ("agent", "target", "threat"))
+        )
         self._uav_slice = slice(self.n_targets, self.n_targets + self.n_uavs)
         self._threat_slice = slice(self.n_targets + self.n_uavs, n_entities)
 
@@ -201,6 +203,7 @@ class raw_env(ParallelEnv, EzPickle):
         self._entities = np.zeros((n_entities, 2))
         self._velocities = np.zeros((self.n_uavs, 2))
         self._target_velocities = np.zeros((self.n_targets, 2))
+        self._targets_move = False
         self._path_length = np.zeros(self.n_uavs)
         self._steps = 0
         self._layout: Layout | None = None
@@ -264,6 +267,8 @@ class raw_env(ParallelEnv, EzPickle):
         self._layout = layout
         self._entities = np.concatenate([layout.targets, layout.agents, layout.threats]).astype(np.float64)
         self._target_velocities = np.array(layout.target_velocities, dtype=np.float64)
+        # Reflection only flips signs, so targets that move at the start move all episode.
+        self._targets_move = bool(self._target_velocities.any())
         self._velocities = np.zeros((self.n_uavs, 2))
         self._path_length = np.zeros(self.n_uavs)
         self._steps = 0
@@ -288,10 +293,10 @@ class raw_env(ParallelEnv, EzPickle):
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Observations (n_uavs, obs_dim) and UAV-to-entity distances (n_uavs, n_entities)."""
         uavs = self._entities[self._uav_slice]
-        delta = self._entities[None, :, :] - uavs[:, None, :]  # (n_uavs, n_entities, 2)
-        distances = np.sqrt(np.einsum("ijk,ijk->ij", delta, delta))
-        relative = delta[self._rows, self._observed].reshape(self.n_uavs, -1)
-        observations = np.concatenate([self._velocities, uavs, relative], axis=1).astype(np.float32)
+        offsets = self._entities[None, :, :] - uavs[:, None, :]  # (n_uavs, n_entities, 2)
+        distances = np.hypot(offsets[:, :, 0], offsets[:, :, 1])
+        relative = offsets.reshape(-1, 2)[self._observed].reshape(self.n_uavs, -1)
+        observations = np.concatenate([self._velocities, uavs, relative], axis=1, dtype=np.float32)
         return observations, distances
 
     def _action_array(self, actions: dict[str, Any]) -> np.ndarray:
@@ -303,22 +308,22 @@ class raw_env(ParallelEnv, EzPickle):
             raise ValueError(f"actions: expected one array of shape (2,) per agent ({error})") from None
         if stacked.shape != (len(self.agents), 2):
             raise ValueError(f"actions: expected shape (2,) per agent, got {stacked.shape[1:]}")
-        if not np.isfinite(stacked).all():
+        # One sum is finite when every action is (it can also overflow: then look closer).
+        if not math.isfinite(np.add.reduce(stacked, axis=None)) and not np.isfinite(stacked).all():
             bad = self.agents[int(np.flatnonzero(~np.isfinite(stacked).all(axis=1))[0])]
             raise ValueError(f"actions[{bad!r}]: non-finite value")
         return stacked
 
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
-            raise RuntimeError("step() called on a finished episode: call reset() first")
+    def _move(self, actions: dict[str, Any]) -> None:
+        """Paper eq. 6 for the UAVs, constant velocity with reflection for the targets."""
         velocities = cap_speed(self._action_array(actions), self.max_speed)
         displacement = velocities * self.dt
         if self.action_noise > 0:
-            displacement = displacement + self.np_random.normal(0.0, self.action_noise, size=displacement.shape)
+            displacement += self.np_random.normal(0.0, self.action_noise, size=displacement.shape)
         self._velocities = velocities
         self._entities[self._uav_slice] += displacement
-        self._path_length += np.sqrt(np.einsum("ij,ij->i", displacement, displacement))
-        if self.target_speed > 0 or self._target_velocities.any():
+        self._path_length += np.hypot(displacement[:, 0], displacement[:, 1])
+        if self._targets_move:
             targets, self._target_velocities = move_targets(
                 self._entities[: self.n_targets], self._target_velocities, self.dt
             )
@@ -327,23 +332,32 @@ class raw_env(ParallelEnv, EzPickle):
         if self.render_mode is not None:
             self._trail.append(self._entities[self._uav_slice].copy())
 
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        self._move(actions)
         observations, distances = self._observe()
-        terms = step_terms(
-            distances[:, : self.n_targets],
-            distances[:, self._uav_slice],
-            distances[:, self._threat_slice],
-            self.sigma,
-            self.sizes["agent"],
-            self.sizes["target"],
-            self.sizes["threat"],
-        )
+        terms = self._rules.terms(distances)
         self._last_terms = terms
         penalties = terms.r2 + terms.r3
         if self.reward_mode == "global":
-            rewards = np.full(self.n_uavs, terms.r1 + penalties.sum())
+            rewards = [terms.r1 + float(penalties.sum())] * self.n_uavs
         else:
-            rewards = terms.r1 + penalties
+            rewards = (terms.r1 + penalties).tolist()
         truncated = not terms.task_complete and self._steps >= self.max_steps
+        agents = self.agents
+        step_result = (
+            dict(zip(agents, observations)),
+            dict(zip(agents, rewards)),
+            dict.fromkeys(agents, terms.task_complete),
+            dict.fromkeys(agents, truncated),
+            self._step_infos(terms, truncated),
+        )
+        if terms.task_complete or truncated:
+            self.agents = []
+        return step_result
+
+    def _step_infos(self, terms: StepTerms, truncated: bool) -> dict[str, dict[str, Any]]:
         shared = {
             "agent_agent_collisions": terms.agent_agent_collisions,
             "agent_threat_collisions": terms.agent_threat_collisions,
@@ -351,29 +365,19 @@ class raw_env(ParallelEnv, EzPickle):
             "task_complete": terms.task_complete,
             "TimeLimit.truncated": truncated,
         }
-        agents = self.agents
-        infos = {
+        per_uav = zip(
+            self.agents,
+            terms.r2.tolist(),
+            terms.r3.tolist(),
+            terms.uav_collisions.tolist(),
+            terms.threat_collisions.tolist(),
+            self._path_length.tolist(),
+        )
+        return {
             agent: {"r1": terms.r1, "r2": r2, "r3": r3, "uav_collisions": n_uu, "threat_collisions": n_ud,
                     "path_length": flown, **shared}
-            for agent, r2, r3, n_uu, n_ud, flown in zip(
-                agents,
-                terms.r2.tolist(),
-                terms.r3.tolist(),
-                terms.uav_collisions.tolist(),
-                terms.threat_collisions.tolist(),
-                self._path_length.tolist(),
-            )
+            for agent, r2, r3, n_uu, n_ud, flown in per_uav
         }
-        step_result = (
-            dict(zip(agents, observations)),
-            dict(zip(agents, rewards.tolist())),
-            dict.fromkeys(agents, terms.task_complete),
-            dict.fromkeys(agents, truncated),
-            infos,
-        )
-        if terms.task_complete or truncated:
-            self.agents = []
-        return step_result
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

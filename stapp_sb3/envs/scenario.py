@@ -58,22 +58,32 @@ def _sample_points(
     keep_away: Sequence[tuple[np.ndarray, float]],
     own_separation: float,
 ) -> np.ndarray | None:
-    """Rejection sampling, one point at a time from batches of candidates (None if the space is too crowded)."""
-    placed = np.empty((0, 2))
+    """Rejection sampling, one point at a time from batches of candidates (None if the space is too crowded).
+
+    Every point to keep away from, fixed or placed, is one row of ``obstacles`` with its own clearance.
+    """
+    n_fixed = sum(len(others) for others, _ in keep_away)
+    obstacles = np.empty((n_fixed + count, 2))
+    clearances = np.full(n_fixed + count, own_separation)
+    row = 0
+    for others, gap in keep_away:
+        obstacles[row : row + len(others)] = others
+        clearances[row : row + len(others)] = gap
+        row += len(others)
     for _ in range(count):
         for _ in range(_MAX_BATCHES):
             candidates = np_random.uniform(-half_width, half_width, size=(_CANDIDATE_BATCH, 2))
-            valid = np.ones(_CANDIDATE_BATCH, dtype=bool)
-            for others, min_distance in (*keep_away, (placed, own_separation)):
-                if len(others):
-                    gaps = np.linalg.norm(candidates[:, None, :] - others[None, :, :], axis=-1)
-                    valid &= (gaps >= min_distance).all(axis=1)
-            if valid.any():
-                placed = np.vstack([placed, candidates[valid.argmax()]])
+            offsets = candidates[:, None, :] - obstacles[None, :row, :]  # (batch, row, 2)
+            clear = np.hypot(offsets[:, :, 0], offsets[:, :, 1]) >= clearances[:row]
+            valid = np.logical_and.reduce(clear, axis=1)
+            first = valid.argmax()  # the first valid candidate, or 0 when there is none
+            if valid[first]:
+                obstacles[row] = candidates[first]
+                row += 1
                 break
         else:
             return None
-    return placed
+    return obstacles[n_fixed:]
 
 
 def random_layout(
