@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from stapp_sb3.envs.scenario import load_scenarios
-from stapp_sb3.evaluation import evaluate
+from stapp_sb3.evaluation import evaluate, scenario_env_config
 from stapp_sb3.policy import Policy, RandomPolicy
 from stapp_sb3.recording import write_mcap
-from stapp_sb3.recording.writer import env_for_scenarios
 
 SHARED_SCENARIOS = Path(__file__).resolve().parents[2] / "shared" / "scenarios" / "public-n3d2.json"
 MAX_SLOWDOWN = 2.0
@@ -80,7 +79,7 @@ def main() -> int:
     args = parser.parse_args()
     scenarios = load_scenarios(args.scenarios)
     layouts = scenarios.layouts[: args.episodes]
-    env_config = env_for_scenarios(scenarios).config
+    env_config = scenario_env_config(scenarios)
     policies = [RandomPolicy(0), TowardsOwnTarget(scenarios.n_targets)]
     print(f"{len(layouts)} episodes of {Path(args.scenarios).name}, {args.repeats} interleaved repeats, medians")
     print("| policy | frames | evaluate (s) | evaluate + write_mcap (s) | write (s) | frames/s written | slowdown |")

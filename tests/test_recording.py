@@ -78,19 +78,23 @@ def test_round_trip_every_step(recording: Path, records: list, env: raw_env) -> 
     assert all(np.all(np.diff(record.agents, axis=0) != 0) for record in records)
 
 
-def test_round_trip_matches_evaluation_trajectories(tmp_path: Path, scenario_file: Path) -> None:
-    evaluation = pytest.importorskip("stapp_sb3.evaluation", reason="stapp_sb3.evaluation has not landed")
-    scenarios = load_scenarios(scenario_file)
-    config = {**raw_env(n_uavs=3).config, "max_steps": MAX_STEPS}
-    result = evaluation.evaluate(RandomPolicy(seed=2), scenarios.layouts[:2], config, "random", str(scenario_file))
-    path = tmp_path / "evaluation.mcap"
-    write_mcap(path, result.records, {"env_config": result.env_config, "policy": result.policy, "seed": 2,
-                                      "scenarios": result.scenarios})
-    document = evaluation.evaluation_document(result)
-    for replayed, episode in zip(read_mcap(path), document["episodes"], strict=True):
-        assert replayed.scenario_id == episode["id"] and replayed.steps == episode["steps"]
-        assert replayed.agents.tolist() == episode["agents"]
-        assert replayed.targets.tolist() == episode["targets"]
+def test_round_trip_matches_stapp_evaluate_trajectories(tmp_path: Path, scenario_file: Path) -> None:
+    scenarios = tmp_path / "three.json"
+    document = json.loads(scenario_file.read_text())
+    scenarios.write_text(json.dumps({**document, "scenarios": document["scenarios"][:3]}))
+    result, recording = tmp_path / "result.json", tmp_path / "result.mcap"
+    assert main(["evaluate", "--policy", "random", "--scenarios", str(scenarios), "--max-steps", str(MAX_STEPS),
+                 "--seed", "2", "--out", str(result), "--mcap", str(recording)]) == 0
+    episodes = json.loads(result.read_text())["episodes"]
+    replayed = read_mcap(recording)
+    assert len(replayed) == len(episodes) == 3
+    for episode, evaluated in zip(replayed, episodes):
+        assert (episode.scenario_id, episode.steps, episode.completed) == (
+            evaluated["id"], evaluated["steps"], evaluated["completed"])
+        assert episode.agents.tolist() == evaluated["agents"]
+        assert episode.targets.tolist() == evaluated["targets"]
+        assert int(episode.agent_threat_collisions.sum()) == evaluated["agent_threat_collisions"]
+    assert (replayed[0].policy, replayed[0].seed, replayed[0].scenarios) == ("random", 2, str(scenarios))
 
 
 def test_log_times_are_consecutive_simulation_time(recording: Path, records: list, env: raw_env) -> None:

@@ -16,13 +16,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="OUT.mcap", help="the MCAP file to write")
     parser.add_argument("--episodes", type=int, metavar="N", help="record the first N scenarios (default: all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the policy and the env (default: 0)")
-    parser.add_argument("--max-steps", type=int, metavar="N", help="episode step limit (default: the env's, 50)")
+    parser.add_argument("--sigma", type=float, default=0.1, help="critical-area width of the reward (default 0.1)")
+    parser.add_argument("--max-steps", type=int, default=50, help="steps before truncation (default 50)")
     parser.add_argument("--device", default="cpu", help="torch device of a model policy (default: cpu)")
 
 
 def run(args: argparse.Namespace) -> int:
     records = record_scenarios(
-        args.out, args.policy, args.scenarios, args.episodes, args.seed, args.device, args.max_steps
+        args.out, args.policy, args.scenarios, args.episodes, args.seed, args.device, args.sigma, args.max_steps
     )
     completed = sum(record.completed for record in records)
     steps = sum(record.steps for record in records)

@@ -18,7 +18,8 @@ import numpy as np
 
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.rendering import UAV_COLOURS
-from stapp_sb3.envs.scenario import Layout, ScenarioSet, load_scenarios
+from stapp_sb3.envs.scenario import Layout, load_scenarios
+from stapp_sb3.evaluation import scenario_env_config
 from stapp_sb3.policy import Policy, load_policy
 from stapp_sb3.recording import topics
 from stapp_sb3.rollout import EpisodeRecord, run_episode
@@ -317,20 +318,6 @@ def record_episodes(
     return records
 
 
-def env_for_scenarios(scenarios: ScenarioSet, max_steps: int | None = None) -> raw_env:
-    """A MUTAPP env with the counts and sizes of a scenario set (other arguments at their defaults)."""
-    episode_limit = {} if max_steps is None else {"max_steps": max_steps}
-    return raw_env(
-        **episode_limit,
-        n_uavs=scenarios.n_uavs,
-        n_targets=scenarios.n_targets,
-        n_threats=scenarios.n_threats,
-        uav_radius=scenarios.sizes["agent"],
-        target_radius=scenarios.sizes["target"],
-        threat_radius=scenarios.sizes["threat"],
-    )
-
-
 def record_scenarios(
     path: str | os.PathLike[str],
     policy_spec: str,
@@ -338,14 +325,15 @@ def record_scenarios(
     episodes: int | None = None,
     seed: int | None = 0,
     device: str = "cpu",
-    max_steps: int | None = None,
+    sigma: float = 0.1,
+    max_steps: int = 50,
 ) -> list[EpisodeRecord]:
     """What ``stapp record`` does: fly a policy (a ``load_policy`` spec) on the first ``episodes`` layouts of a
-    scenario file (all if None) and write them to ``path``; ``max_steps`` None keeps the env's default."""
+    scenario file (all if None), in the env ``stapp evaluate`` builds for it, and write them to ``path``."""
     scenarios = load_scenarios(scenarios_path)
     if episodes is not None and not 1 <= episodes <= len(scenarios):
         raise ValueError(f"--episodes {episodes}: {scenarios_path} holds {len(scenarios)} scenarios")
-    env = env_for_scenarios(scenarios, max_steps)
+    env = raw_env(**scenario_env_config(scenarios, sigma, max_steps))
     policy = load_policy(policy_spec, env, seed=seed, device=device)
     metadata = {"env_config": env.config, "policy": policy_spec, "seed": seed, "scenarios": os.fspath(scenarios_path)}
     return record_episodes(path, env, policy, scenarios.layouts[:episodes], metadata, seed=seed)
