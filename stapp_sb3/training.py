@@ -11,6 +11,7 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -183,10 +184,13 @@ def evaluation_layouts(config: TrainConfig) -> list[Layout]:
 
 class ScenarioEvalCallback(BaseCallback):
     """Every ``eval_freq`` timesteps: evaluate the current policy on fixed layouts, log ``eval/*`` through the
-    SB3 logger, and keep the best model by TCR (ties: fewer collisions) as ``best_model.zip``."""
+    SB3 logger, and keep the best model by TCR (ties: fewer collisions) as ``best_model.zip``.
+    ``on_evaluation(metrics)`` returning False stops training (Optuna's pruning uses it)."""
 
-    def __init__(self, layouts: list[Layout], env_kwargs: dict[str, Any], eval_freq: int, run_dir: Path) -> None:
+    def __init__(self, layouts: list[Layout], env_kwargs: dict[str, Any], eval_freq: int, run_dir: Path,
+                 on_evaluation: Callable[[dict[str, float]], bool] | None = None) -> None:
         super().__init__()
+        self.on_evaluation = on_evaluation
         self.layouts = layouts
         self.env_kwargs = dict(env_kwargs, action_noise=0.0)
         self.eval_freq = eval_freq
@@ -198,7 +202,9 @@ class ScenarioEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.eval_freq and self.num_timesteps - self._last_eval_at >= self.eval_freq:
             self._last_eval_at = self.num_timesteps
-            self.evaluate_now()
+            metrics = self.evaluate_now()
+            if self.on_evaluation is not None and not self.on_evaluation(metrics):
+                return False
         return True
 
     def evaluate_now(self) -> dict[str, float]:
@@ -301,9 +307,12 @@ def new_run_dir(config: TrainConfig) -> Path:
 
 
 def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False,
-          extra_callbacks: list[BaseCallback] | None = None) -> TrainResult:
+          extra_callbacks: list[BaseCallback] | None = None,
+          on_evaluation: Callable[[dict[str, float]], bool] | None = None) -> TrainResult:
     """Train ``config`` in ``run_dir`` (a new run folder if None); ``resume`` continues its latest checkpoint.
 
+    :param extra_callbacks: more SB3 callbacks for ``learn``
+    :param on_evaluation: called with the ``eval/*`` metrics after every evaluation; False stops training
     Ctrl-C saves a checkpoint and returns with ``interrupted=True``.
     """
     config.validate()
@@ -329,7 +338,7 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
             print(table)
     model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
 
-    evaluation = ScenarioEvalCallback(layouts, config.env_kwargs, config.eval_freq, run_dir)
+    evaluation = ScenarioEvalCallback(layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation)
     checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
     callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
     if config.time_limit is not None:

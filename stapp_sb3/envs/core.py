@@ -108,6 +108,10 @@ class StepRules:
         self.contact_distances[:, uav_columns] = 2 * uav_radius
         self.contact_distances[:, threat_columns] = uav_radius + threat_radius
         self.contact_distances[own_column] = -np.inf
+        # The rings, plus the target radius on the target columns: no distance below these means a step with no
+        # penalty, no collision and no coverage, the common case.
+        self.attention = self.rings.copy()
+        self.attention[:, :n_targets] = target_radius
         # (n_entities, 2) column selector: a product with it sums the UAV columns and the threat columns at once.
         self.by_kind = np.zeros((n_entities, 2), dtype=np.int64)
         self.by_kind[uav_columns, 0] = 1
@@ -123,7 +127,11 @@ class StepRules:
         # Algorithm 1: r1 = -sum_j min_i d(U_i, T_j), shared by all UAVs.
         nearest = np.minimum.reduce(uav_to_target, axis=0)
         r1 = -float(np.add.reduce(nearest))
-        # Most steps have no pair inside a critical ring (real collisions are inside too, as sigma >= 0): all zeros.
+        if not np.count_nonzero(distances < self.attention):
+            zeros = np.zeros(len(distances))
+            no_collisions = np.zeros(len(distances), dtype=np.int64)
+            return StepTerms(r1, zeros, zeros, no_collisions, no_collisions, 0, 0, np.full(self.n_targets, -1), False)
+        # Real collisions are inside the rings too (sigma >= 0), so they are all found on this path.
         if np.count_nonzero(distances < self.rings):
             # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij), r3_i = -sum_k max(0, r_U + r_D
             # + sigma - d_ik), as sums of min(0, d - ring): (n_uavs, n_entities) @ (n_entities, 2) -> [r2, r3].
