@@ -351,7 +351,7 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
             callback=CallbackList(callbacks),
             reset_num_timesteps=not resume,
             progress_bar=config.progress_bar,
-            log_interval=10,
+            log_interval=10 * env.num_envs,  # SB3 counts episodes per row: dump every 10 rounds of all sub-envs
         )
     except KeyboardInterrupt:
         interrupted = True

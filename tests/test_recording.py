@@ -154,8 +154,12 @@ def test_scene_entities(recording: Path, records: list, env: raw_env) -> None:
             assert shape.pose.orientation.w == 1.0
     uav = by_id["uav_1"]
     assert uav.texts[0].text == "uav_1"
-    assert len(uav.lines[0].points) == records[0].steps + 1  # the path so far, as a LineStrip
-    assert uav.lines[0].type == 0
+    assert uav.lines[0].type == 0  # LineStrip
+    for i in range(3):  # the path so far: every position from the layout to this frame
+        path = [[point.x, point.y] for point in by_id[f"uav_{i}"].lines[0].points]
+        assert path == records[0].agents[:, i].tolist()
+    middle = updates[5].entities[0]
+    assert [[point.x, point.y] for point in middle.lines[0].points] == records[0].agents[:6, 0].tolist()
     disc, critical_area = by_id["threat_0"].cylinders  # the critical area shows as a ring of width sigma
     assert critical_area.size.x - disc.size.x == pytest.approx(2 * env.sigma)
     assert critical_area.color.a < disc.color.a and critical_area.size.z < disc.size.z
@@ -232,9 +236,7 @@ def test_every_flipped_byte_is_reported(tmp_path: Path, recording: Path, records
             read_mcap(flipped)
         for replayed in caught.value.episodes:  # whatever is listed is exactly what was written
             _assert_same_episode(replayed, records[replayed.index])
-        if offset < chunk_ends[0]:
-            assert len(caught.value.episodes) <= N_EPISODES
-        else:
+        if offset >= chunk_ends[0]:  # damage after episode 0's chunk leaves episode 0 readable
             assert [e.index for e in caught.value.episodes][:1] == [0], f"episode 0 lost by a flip at {offset}"
 
 

@@ -127,24 +127,18 @@ class StepRules:
         # Algorithm 1: r1 = -sum_j min_i d(U_i, T_j), shared by all UAVs.
         nearest = np.minimum.reduce(uav_to_target, axis=0)
         r1 = -float(np.add.reduce(nearest))
-        if not np.count_nonzero(distances < self.attention):
-            zeros = np.zeros(len(distances))
-            no_collisions = np.zeros(len(distances), dtype=np.int64)
-            return StepTerms(r1, zeros, zeros, no_collisions, no_collisions, 0, 0, np.full(self.n_targets, -1), False)
-        # Real collisions are inside the rings too (sigma >= 0), so they are all found on this path.
-        if np.count_nonzero(distances < self.rings):
+        if np.count_nonzero(distances < self.attention):
             # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij), r3_i = -sum_k max(0, r_U + r_D
             # + sigma - d_ik), as sums of min(0, d - ring): (n_uavs, n_entities) @ (n_entities, 2) -> [r2, r3].
             r2_r3 = np.minimum(0.0, distances - self.rings) @ self.by_kind
             collisions = (distances < self.contact_distances) @ self.by_kind  # (n_uavs, 2): UAV-UAV, UAV-threat
             agent_agent_collisions, agent_threat_collisions = np.add.reduce(collisions, axis=0).tolist()
+            covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
         else:
+            # Nothing inside a ring (real collisions are inside too, as sigma >= 0) nor a target: the common case.
             r2_r3 = np.zeros((len(distances), 2))
             collisions = np.zeros((len(distances), 2), dtype=np.int64)
             agent_agent_collisions = agent_threat_collisions = 0
-        if np.count_nonzero(nearest < self.target_radius):
-            covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
-        else:
             covered_by, task_complete = np.full(self.n_targets, -1), False
         return StepTerms(
             r1,
