@@ -112,7 +112,8 @@ def main(argv: list[str] | None = None) -> None:
             medians = measure(n, mode, n_steps, repeats)
             ratio = medians["mutapp_v0"] / medians["simple_spread_v3"]
             label = mode if mode == "single" else f"supersuit x{N_COPIES}"
-            print(f"| {n} | {label} | {medians['mutapp_v0']:,.0f} | {medians['simple_spread_v3']:,.0f} | {ratio:.1f}x |")
+            ours, theirs = medians["mutapp_v0"], medians["simple_spread_v3"]
+            print(f"| {n} | {label} | {ours:,.0f} | {theirs:,.0f} | {ratio:.1f}x |")
             if mode == "single" and n in (3, 5) and ratio < TARGET_RATIO:
                 misses.append(f"N={n}")
     verdict = "met" if not misses else f"missed at {', '.join(misses)}"

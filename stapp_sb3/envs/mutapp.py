@@ -109,7 +109,12 @@ def _check_number(name: str, value: Any, positive: bool = False) -> float:
 class raw_env(ParallelEnv, EzPickle):
     """The MUTAPP parallel environment; see the module docstring for the card."""
 
-    metadata = {"name": "mutapp_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata: dict[str, Any] = {
+        "name": "mutapp_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -160,7 +165,8 @@ class raw_env(ParallelEnv, EzPickle):
             raise ValueError(f"reward_mode: expected one of {REWARD_MODES}, got {reward_mode!r}")
         self.reward_mode = reward_mode
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: expected None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+            modes = self.metadata["render_modes"]
+            raise ValueError(f"render_mode: expected None or one of {modes}, got {render_mode!r}")
         self.render_mode = render_mode
         self.sizes = {
             "agent": _check_number("uav_radius", uav_radius, positive=True),
@@ -193,9 +199,8 @@ class raw_env(ParallelEnv, EzPickle):
             for i in range(self.n_uavs)
         ]
         self._observed = (np.arange(self.n_uavs)[:, None] * n_entities + np.array(seen, dtype=np.intp)).ravel()
-        self._rules = StepRules(
-            self.n_uavs, self.n_targets, self.n_threats, self.sigma, *(self.sizes[k] for k in ("agent", "target", "threat"))
-        )
+        radii = (self.sizes["agent"], self.sizes["target"], self.sizes["threat"])
+        self._rules = StepRules(self.n_uavs, self.n_targets, self.n_threats, self.sigma, *radii)
         self._uav_slice = slice(self.n_targets, self.n_targets + self.n_uavs)
         self._threat_slice = slice(self.n_targets + self.n_uavs, n_entities)
 

@@ -275,7 +275,9 @@ def write_json_atomic(path: str | os.PathLike[str], document: Any) -> None:
         raise
 
 
-def save_scenarios(path: str | os.PathLike[str], layouts: Sequence[Layout], sizes: dict[str, float] | None = None) -> None:
+def save_scenarios(
+    path: str | os.PathLike[str], layouts: Sequence[Layout], sizes: dict[str, float] | None = None
+) -> None:
     """Write layouts as a ``stapp-scenarios/1`` file (validated first, written atomically)."""
     document = {
         "format": SCENARIO_FORMAT,
