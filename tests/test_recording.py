@@ -70,7 +70,7 @@ def _assert_same_episode(replayed, record) -> None:
 def test_round_trip_every_step(recording: Path, records: list, env: raw_env) -> None:
     episodes = read_mcap(recording)
     assert [episode.index for episode in episodes] == list(range(N_EPISODES))
-    for replayed, record in zip(episodes, records):
+    for replayed, record in zip(episodes, records, strict=True):
         _assert_same_episode(replayed, record)
         assert replayed.env_config == env.config
         assert (replayed.policy, replayed.seed, replayed.scenarios) == ("random", 5, "public-n3d2.json")
@@ -88,7 +88,7 @@ def test_round_trip_matches_stapp_evaluate_trajectories(tmp_path: Path, scenario
     episodes = json.loads(result.read_text())["episodes"]
     replayed = read_mcap(recording)
     assert len(replayed) == len(episodes) == 3
-    for episode, evaluated in zip(replayed, episodes):
+    for episode, evaluated in zip(replayed, episodes, strict=True):
         assert (episode.scenario_id, episode.steps, episode.completed) == (
             evaluated["id"], evaluated["steps"], evaluated["completed"])
         assert episode.agents.tolist() == evaluated["agents"]
@@ -101,7 +101,7 @@ def test_log_times_are_consecutive_simulation_time(recording: Path, records: lis
     dt_ns = round(env.dt * 1e9)
     episodes = read_mcap(recording)
     start = 0
-    for episode, record in zip(episodes, records):
+    for episode, record in zip(episodes, records, strict=True):
         np.testing.assert_array_equal(episode.log_times, (start + np.arange(record.steps + 1)) * dt_ns)
         start += record.steps + 1
     from mcap.reader import make_reader
@@ -192,12 +192,12 @@ def _pymcap_cli() -> str:
 
 
 def test_independent_validator_pymcap_cli_doctor(recording: Path) -> None:
-    result = subprocess.run([_pymcap_cli(), "doctor", str(recording)], capture_output=True, text=True, timeout=60, check=False)
+    result = subprocess.run([_pymcap_cli(), "doctor", str(recording)], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "passed MCAP doctor checks" in result.stdout
     damaged = recording.with_name("damaged-for-doctor.mcap")
     damaged.write_bytes(recording.read_bytes()[: recording.stat().st_size // 2])
-    result = subprocess.run([_pymcap_cli(), "doctor", str(damaged)], capture_output=True, text=True, timeout=60, check=False)
+    result = subprocess.run([_pymcap_cli(), "doctor", str(damaged)], capture_output=True, text=True, check=False)
     assert result.returncode != 0, "the validator must be able to fail"
 
 
@@ -210,17 +210,19 @@ def _chunk_ends(path: Path) -> list[int]:
 
 
 @pytest.mark.parametrize("fraction", [0.0, 0.001, 0.2, 0.4, 0.6, 0.8, 0.99, 0.999])
-def test_truncated_file_lists_the_intact_episodes(tmp_path: Path, recording: Path, records: list, fraction: float) -> None:
+def test_truncated_file_lists_the_intact_episodes(
+    tmp_path: Path, recording: Path, records: list, fraction: float
+) -> None:
     data = recording.read_bytes()
     cut = int(len(data) * fraction)
     truncated = tmp_path / "truncated.mcap"
     truncated.write_bytes(data[:cut])
-    with pytest.raises(RecordingError, match="truncated.mcap") as caught:
+    with pytest.raises(RecordingError, match=r"truncated\.mcap") as caught:
         read_mcap(truncated)
     # One chunk per episode: exactly the episodes whose chunk ends before the cut survive.
     expected = sum(end <= cut for end in _chunk_ends(recording))
     assert [episode.index for episode in caught.value.episodes] == list(range(expected))
-    for replayed, record in zip(caught.value.episodes, records):
+    for replayed, record in zip(caught.value.episodes, records[: len(caught.value.episodes)], strict=True):
         _assert_same_episode(replayed, record)
 
 
@@ -232,7 +234,7 @@ def test_every_flipped_byte_is_reported(tmp_path: Path, recording: Path, records
         damaged = bytearray(data)
         damaged[offset] ^= 0x5A
         flipped.write_bytes(bytes(damaged))
-        with pytest.raises(RecordingError, match="flipped.mcap") as caught:
+        with pytest.raises(RecordingError, match=r"flipped\.mcap") as caught:
             read_mcap(flipped)
         for replayed in caught.value.episodes:  # whatever is listed is exactly what was written
             _assert_same_episode(replayed, records[replayed.index])
@@ -243,7 +245,7 @@ def test_every_flipped_byte_is_reported(tmp_path: Path, recording: Path, records
 def test_not_an_mcap_file(tmp_path: Path) -> None:
     path = tmp_path / "notes.mcap"
     path.write_text("not an MCAP file\n")
-    with pytest.raises(RecordingError, match="notes.mcap") as caught:
+    with pytest.raises(RecordingError, match=r"notes\.mcap") as caught:
         read_mcap(path)
     assert caught.value.episodes == []
 

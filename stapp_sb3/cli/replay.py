@@ -17,7 +17,7 @@ HELP = "summarise an MCAP recording per episode and render an episode to an anim
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("file", metavar="FILE.mcap", help="a recording written by stapp record or stapp evaluate --mcap")
+    parser.add_argument("file", metavar="FILE.mcap", help="written by stapp record or stapp evaluate --mcap")
     parser.add_argument("--episode", type=int, default=0, metavar="K", help="the episode to render (default: 0)")
     parser.add_argument("--out", metavar="PATH", help="render episode K to PATH: a .gif file, or a folder for PNGs")
 

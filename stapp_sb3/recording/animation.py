@@ -22,7 +22,7 @@ def _pillow() -> Any:
     try:
         from PIL import Image
     except ImportError as error:
-        raise ImportError("writing PNG or GIF frames needs Pillow: pip install pillow (matplotlib brings it)") from error
+        raise ImportError("writing PNG or GIF frames needs Pillow: pip install pillow") from error
     return Image
 
 

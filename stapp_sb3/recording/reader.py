@@ -93,7 +93,8 @@ def _decoder_factories() -> list[Any]:
     try:
         from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
     except ImportError as error:
-        raise ImportError("reading MCAP files needs mcap-protobuf-support: pip install mcap-protobuf-support") from error
+        message = "reading MCAP files needs mcap-protobuf-support: pip install mcap-protobuf-support"
+        raise ImportError(message) from error
     return [ProtobufDecoderFactory(), _JsonDecoderFactory()]
 
 

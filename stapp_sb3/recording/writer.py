@@ -36,7 +36,7 @@ def _foxglove() -> Any:
     try:
         import foxglove
     except ImportError as error:
-        raise ImportError("MCAP recording needs foxglove-sdk: pip install foxglove-sdk (or pip install stapp_sb3)") from error
+        raise ImportError("MCAP recording needs foxglove-sdk: pip install foxglove-sdk") from error
     return foxglove
 
 
@@ -115,7 +115,6 @@ class _EpisodeScene:
 
     def __init__(self, style: _Style, index: int, record: EpisodeRecord) -> None:
         self.style = style
-        self.record = record
         self.agents = record.agents.tolist()
         self.targets = record.targets.tolist()
         self.covered_by = record.covered_by.tolist()
@@ -199,6 +198,7 @@ def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
         record.rewards.tolist(), record.r1.tolist(), record.r2.tolist(), record.r3.tolist(),
         record.agent_agent_collisions.tolist(), record.agent_threat_collisions.tolist(), covered_counts,
         record.covered_by.tolist(),
+        strict=True,
     )
     return [
         {
@@ -244,7 +244,8 @@ class _Channels:
 
     def log_episode(self, style: _Style, index: int, record: EpisodeRecord, start_time_ns: int, dt_ns: int,
                     run: dict[str, Any]) -> None:
-        self.episode.log(_JSON.encode(_episode_header(index, record, start_time_ns, dt_ns, run)), log_time=start_time_ns)
+        header = _episode_header(index, record, start_time_ns, dt_ns, run)
+        self.episode.log(_JSON.encode(header), log_time=start_time_ns)
         scene = _EpisodeScene(style, index, record)
         metrics = _step_metrics(index, record)
         for step in range(record.steps + 1):
