@@ -254,7 +254,7 @@ def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path: Path, env: 
     path = tmp_path / "out.mcap"
     path.write_bytes(b"previous content")
     broken = dataclasses.replace(records[1], r2=records[1].r2[:2])  # fails mid-file, after episode 0 is written
-    with pytest.raises(IndexError):
+    with pytest.raises(ValueError, match="shorter"):
         write_mcap(path, [records[0], broken], _metadata(env))
     with pytest.raises(ValueError, match="seed"):
         write_mcap(path, records, {**_metadata(env), "seed": "five"})
