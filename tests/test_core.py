@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stapp_sb3.envs.core import assign_coverage, cap_speed, move_targets, pair_distances, step_terms
+from stapp_sb3.envs.core import StepRules, assign_coverage, cap_speed, move_targets, pair_distances, step_terms
 
 
 def test_cap_speed_scales_by_the_norm_not_per_component():
@@ -111,3 +111,37 @@ def test_fewer_targets_than_uavs_complete_with_spare_uavs():
     assert terms.task_complete
     np.testing.assert_array_equal(terms.covered_by, [0])
     assert terms.r1 == pytest.approx(-0.05)
+
+
+def _reference_terms(uavs, targets, threats, sigma, r_u=0.05, r_t=0.10, r_d=0.15):
+    """The spec's formulas written out pair by pair, to check the vectorized form against."""
+    r1 = -sum(min(math.dist(u, t) for u in uavs) for t in targets)
+    r2 = [-sum(max(0.0, 2 * r_u + sigma - math.dist(u, v)) for j, v in enumerate(uavs) if j != i)
+          for i, u in enumerate(uavs)]
+    r3 = [-sum(max(0.0, r_u + r_d + sigma - math.dist(u, d)) for d in threats) for u in uavs]
+    uav_hits = [sum(math.dist(u, v) < 2 * r_u for j, v in enumerate(uavs) if j != i) for i, u in enumerate(uavs)]
+    threat_hits = [sum(math.dist(u, d) < r_u + r_d for d in threats) for u in uavs]
+    return r1, r2, r3, uav_hits, threat_hits
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.1, 0.3])
+def test_vectorized_terms_match_the_pairwise_formulas(sigma):
+    rng = np.random.default_rng(1)
+    for trial in range(200):
+        # Half cramped (rings, collisions, coverage all happen), half spread out (mostly nothing happens).
+        half_width = 0.4 if trial % 2 else 1.0
+        uavs, targets, threats = (rng.uniform(-half_width, half_width, (count, 2)) for count in (4, 3, 2))
+        terms = _terms(uavs, targets, threats, sigma)
+        r1, r2, r3, uav_hits, threat_hits = _reference_terms(uavs, targets, threats, sigma)
+        assert terms.r1 == pytest.approx(r1, abs=1e-12)
+        np.testing.assert_allclose(terms.r2, r2, atol=1e-12)
+        np.testing.assert_allclose(terms.r3, r3, atol=1e-12)
+        np.testing.assert_array_equal(terms.uav_collisions, uav_hits)
+        np.testing.assert_array_equal(terms.threat_collisions, threat_hits)
+        assert terms.agent_agent_collisions == sum(uav_hits) // 2
+        assert terms.agent_threat_collisions == sum(threat_hits)
+
+
+def test_step_rules_reject_a_negative_sigma():
+    with pytest.raises(ValueError, match="sigma"):
+        StepRules(3, 3, 2, sigma=-0.1)
