@@ -1,0 +1,133 @@
+"""Creating a study once, and running its trials in worker processes until it has enough finished trials.
+
+``n_trials`` is the size of the study, not of this run: a worker starts a trial only while the study holds fewer
+than ``n_trials`` trials that are COMPLETE, PRUNED or RUNNING, so rerunning the same command resumes a study and
+adds nothing to a finished one. FAIL trials (dead workers, crashes) do not count; their reruns do.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from pathlib import Path
+
+import optuna
+import torch
+from optuna.storages import BaseStorage, JournalStorage
+from optuna.trial import FrozenTrial, TrialState
+
+from stapp_sb3.tuning.objective import TrialObjective
+from stapp_sb3.tuning.storage import fail_dead_worker_trials, open_storage
+from stapp_sb3.tuning.study_config import StudyConfig
+
+COUNTED_STATES = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
+
+
+def study_directions(study_config: StudyConfig) -> list[str]:
+    return ["maximize"] if study_config.objective == "tcr" else ["maximize", "minimize"]
+
+
+def make_sampler(study_config: StudyConfig, seed: int) -> optuna.samplers.BaseSampler:
+    name = study_config.sampler
+    if name == "auto":
+        name = "tpe" if study_config.objective == "tcr" else "nsga2"
+    if name == "tpe":
+        return optuna.samplers.TPESampler(n_startup_trials=study_config.n_startup_trials, seed=seed)
+    if name == "nsga2":
+        return optuna.samplers.NSGAIISampler(population_size=study_config.population_size, seed=seed)
+    return optuna.samplers.RandomSampler(seed=seed)
+
+
+def make_pruner(study_config: StudyConfig) -> optuna.pruners.BasePruner:
+    if study_config.objective != "tcr" or study_config.pruner == "none":
+        return optuna.pruners.NopPruner()
+    if study_config.pruner == "halving":
+        return optuna.pruners.SuccessiveHalvingPruner(min_resource=1, reduction_factor=3)
+    return optuna.pruners.MedianPruner(n_startup_trials=study_config.n_startup_trials,
+                                       n_warmup_steps=study_config.n_warmup_evaluations)
+
+
+def storage_for(storage_url: str | None, study_name: str, log_dir: str | Path, study_config: StudyConfig) -> BaseStorage:
+    return open_storage(storage_url, study_name, log_dir, study_config.heartbeat_interval,
+                        study_config.grace_period, study_config.max_retry)
+
+
+def create_or_load_study(storage: BaseStorage, study_name: str, study_config: StudyConfig) -> optuna.Study:
+    """The study ``study_name`` (created if new); ValueError if it exists with other fixed parts."""
+    study = optuna.create_study(storage=storage, study_name=study_name, load_if_exists=True,
+                                directions=study_directions(study_config))
+    wanted = study_config.as_dict()
+    stored = study.user_attrs.get("study_config")
+    if stored is None:
+        study.set_user_attr("study_config", wanted)
+    elif stored != wanted:
+        changed = sorted(key for key in set(stored) | set(wanted) if stored.get(key) != wanted.get(key))
+        raise ValueError(f"study {study_name!r} exists with other settings ({', '.join(changed)}: "
+                         f"{[stored.get(key) for key in changed]}); use its settings or a new --study-name")
+    return study
+
+
+def recover_dead_trials(study: optuna.Study, storage: BaseStorage, study_config: StudyConfig) -> list[FrozenTrial]:
+    """Trials of dead workers become FAIL and are enqueued again (journal: pid check; RDB: heartbeat)."""
+    if isinstance(storage, JournalStorage):
+        return fail_dead_worker_trials(study, storage, study_config.max_retry)
+    return [study.trials[number] for number in optuna.storages.fail_stale_trials(study) or []]
+
+
+def counted_trials(study: optuna.Study) -> int:
+    return len(study.get_trials(deepcopy=False, states=COUNTED_STATES))
+
+
+def print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
+    values = "-" if trial.values is None else ", ".join(f"{value:.4f}" for value in trial.values)
+    params = ", ".join(f"{name}={value:.4g}" if isinstance(value, float) else f"{name}={value}"
+                       for name, value in trial.params.items())
+    seconds = trial.duration.total_seconds() if trial.duration is not None else float("nan")
+    print(f"trial {trial.number} {trial.state.name} value {values} ({params}) {seconds:.0f} s", flush=True)
+
+
+def run_worker(study_name: str, storage_url: str | None, log_dir: str, study_config: StudyConfig, n_trials: int,
+               worker_index: int) -> None:
+    """One worker process: trials one at a time until the study counts ``n_trials`` (see the module docstring)."""
+    torch.set_num_threads(1)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = storage_for(storage_url, study_name, log_dir, study_config)
+    probe = optuna.load_study(study_name=study_name, storage=storage)
+    seed = study_config.seed + worker_index + len(probe.trials)
+    study = optuna.load_study(study_name=study_name, storage=storage, sampler=make_sampler(study_config, seed),
+                              pruner=make_pruner(study_config))
+    objective = TrialObjective(study_config, study_name, log_dir)
+    while True:
+        recover_dead_trials(study, storage, study_config)
+        if counted_trials(study) >= n_trials:
+            return
+        study.optimize(objective, n_trials=1, callbacks=[print_trial], gc_after_trial=True)
+
+
+def run_study(study_name: str, study_config: StudyConfig, n_trials: int, workers: int = 1,
+              storage_url: str | None = None, log_dir: str = "logs") -> optuna.Study:
+    """Create or resume the study, recover trials of dead workers, then run ``workers`` worker processes
+    (``workers == 1``: in this process) until the study counts ``n_trials`` trials."""
+    if n_trials < 1 or workers < 1:
+        raise ValueError(f"--n-trials and --workers: expected >= 1, got {n_trials} and {workers}")
+    storage = storage_for(storage_url, study_name, log_dir, study_config)
+    study = create_or_load_study(storage, study_name, study_config)
+    for trial in recover_dead_trials(study, storage, study_config):
+        print(f"trial {trial.number}: its worker died; marked FAIL and enqueued again", flush=True)
+    if workers == 1:
+        run_worker(study_name, storage_url, log_dir, study_config, n_trials, 0)
+        return study
+    context = multiprocessing.get_context("spawn")
+    processes = [
+        context.Process(target=run_worker, args=(study_name, storage_url, log_dir, study_config, n_trials, index))
+        for index in range(workers)
+    ]
+    for process in processes:
+        process.start()
+        time.sleep(0.5)  # staggered starts: first trials sample with different histories
+    for process in processes:
+        process.join()
+    failed = [f"worker {index} exited with {p.exitcode}" for index, p in enumerate(processes) if p.exitcode != 0]
+    if failed:
+        raise RuntimeError("; ".join(failed))
+    return study
