@@ -23,6 +23,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv
 
 from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, save_yaml
+from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
 from stapp_sb3.vec import make_vec_env
 
@@ -108,6 +109,7 @@ class TrainConfig:
             raise ValueError(f"net_arch: expected positive layer sizes, got {self.net_arch}")
         if self.time_limit is not None and self.time_limit <= 0:
             raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
+        raw_env(**self.env_kwargs)  # the env's own checks, before anything is written
 
     @property
     def env_kwargs(self) -> dict[str, Any]:

@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import BaseBuffer
+from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
 
@@ -25,8 +25,10 @@ class JointReplayBufferSamples(NamedTuple):
     rewards: th.Tensor  # (batch, n_agents)
 
 
-class JointReplayBuffer(BaseBuffer):
+class JointReplayBuffer(ReplayBuffer):
     """
+    A ``ReplayBuffer`` (SB3's ``load_replay_buffer`` requires one) with its own joint storage.
+
     :param buffer_size: capacity in VecEnv-row transitions, as SB3 counts it (so the same setting takes the same
         memory as SB3's ``ReplayBuffer``); it keeps ``buffer_size // n_envs`` vector steps
     :param observation_space: one agent's observation space
@@ -53,7 +55,9 @@ class JointReplayBuffer(BaseBuffer):
             raise ValueError("optimize_memory_usage: not supported by JointReplayBuffer")
         if n_envs % n_agents:
             raise ValueError(f"n_envs: {n_envs} VecEnv rows is not a multiple of n_agents={n_agents}")
-        super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        # BaseBuffer's bookkeeping only: ReplayBuffer.__init__ would allocate per-row arrays this class replaces.
+        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.optimize_memory_usage = False
         self.n_agents = n_agents
         self.n_sub_envs = n_envs // n_agents
         self.handle_timeout_termination = handle_timeout_termination

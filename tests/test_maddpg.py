@@ -1,0 +1,151 @@
+"""MADDPG / MATD3: runs, save/load, the information each network sees, polyak targets, joint row regrouping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.noise import NormalActionNoise
+
+from stapp_sb3 import MADDPG, MATD3, make_vec_env, mutapp_v0
+
+ALGORITHMS = [MADDPG, MATD3, TD3, DDPG]
+SMALL = dict(learning_starts=60, batch_size=16, buffer_size=2_000, policy_kwargs={"net_arch": [16, 16]}, seed=0)
+
+
+def small_env(n_envs: int = 2, num_cpus: int = 0, n_uavs: int = 3):
+    return make_vec_env(n_envs=n_envs, num_cpus=num_cpus, seed=0, n_uavs=n_uavs, max_steps=10)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_run(algorithm):
+    env = small_env()
+    noise = NormalActionNoise(np.zeros(2), 0.1 * np.ones(2))
+    model = algorithm("MlpPolicy", env, action_noise=noise, **SMALL).learn(300)
+    assert model.num_timesteps == 300
+    actions, _ = model.predict(env.reset(), deterministic=True)
+    assert actions.shape == (env.num_envs, 2) and np.abs(actions).max() <= 1.0
+
+
+@pytest.mark.parametrize(("share_actor", "share_critic"), [(True, True), (False, False), (True, False), (False, True)])
+def test_run_every_sharing_variant(share_actor, share_critic):
+    model = MATD3("MlpPolicy", small_env(n_uavs=2), share_actor=share_actor, share_critic=share_critic, **SMALL)
+    model.learn(200)
+    assert model._n_updates > 0
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_save_load(tmp_path, algorithm):
+    env = small_env()
+    model = algorithm("MlpPolicy", env, **SMALL).learn(150)
+    observations = env.reset()
+    before = model.predict(observations, deterministic=True)[0]
+    model.save(tmp_path / "model.zip")
+    loaded = algorithm.load(tmp_path / "model.zip", env=env)
+    np.testing.assert_array_equal(before, loaded.predict(observations, deterministic=True)[0])
+    alone = algorithm.load(tmp_path / "model.zip")  # no env: prediction only
+    np.testing.assert_array_equal(before, alone.predict(observations, deterministic=True)[0])
+    parameters = model.get_parameters()
+    fresh = algorithm("MlpPolicy", env, **dict(SMALL, seed=1))
+    fresh.set_parameters(parameters)
+    np.testing.assert_array_equal(before, fresh.predict(observations, deterministic=True)[0])
+    loaded.set_env(small_env())
+    loaded.learn(60, reset_num_timesteps=False)
+
+
+@pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
+def test_deterministic_for_a_seed(algorithm):
+    runs = [algorithm("MlpPolicy", small_env(), **SMALL).learn(200) for _ in range(2)]
+    first, second = (dict(model.policy.state_dict()) for model in runs)
+    for name in first:
+        th.testing.assert_close(first[name], second[name], rtol=0, atol=0)
+
+
+def test_matd3_is_maddpg_configured():
+    maddpg, matd3 = MADDPG("MlpPolicy", small_env()), MATD3("MlpPolicy", small_env())
+    assert (maddpg.n_critics, maddpg.policy_delay, maddpg.target_policy_noise) == (1, 1, 0.0)
+    assert (matd3.n_critics, matd3.policy_delay, matd3.target_policy_noise) == (2, 2, 0.2)
+    assert matd3.critic.net.weights[0].shape[0] == 2  # twin critics stacked
+    with pytest.raises(ValueError, match="Policy"):
+        MADDPG("CnnPolicy", small_env())
+
+
+def gradient_norm(output: th.Tensor, wrt: th.Tensor) -> th.Tensor:
+    (gradient,) = th.autograd.grad(output.sum(), wrt, retain_graph=True)
+    return gradient.abs().sum(dim=-1)[0]  # (n_agents,) for the first sample
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_critic_of_uav_i_depends_on_every_uav(share):
+    model = MADDPG("MlpPolicy", small_env(), share_actor=share, share_critic=share, **SMALL)
+    observations = th.randn(4, 3, model.observation_space.shape[0], requires_grad=True)
+    actions = th.rand(4, 3, 2, requires_grad=True)
+    q_values = model.critic(observations, actions)  # (1, batch, n_agents)
+    for i in range(3):
+        assert (gradient_norm(q_values[0, :, i], actions) > 0).all()
+        assert (gradient_norm(q_values[0, :, i], observations) > 0).all()
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_actor_of_uav_i_sees_only_its_own_observation(share):
+    model = MADDPG("MlpPolicy", small_env(), share_actor=share, share_critic=share, **SMALL)
+    observations = th.randn(4, 3, model.observation_space.shape[0], requires_grad=True)
+    actions = model.actor(observations)
+    for i in range(3):
+        dependence = gradient_norm(actions[:, i], observations)
+        assert dependence[i] > 0 and th.all(dependence[np.arange(3) != i] == 0)
+
+
+def test_actor_update_uses_critic_i_at_its_own_action():
+    model = MADDPG("MlpPolicy", small_env(), **SMALL)
+    observations, stored, own = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2), th.rand(5, 3, 2)
+    expected = th.stack(
+        [model.critic(observations, th.where(th.arange(3)[None, :, None] == i, own, stored))[0, :, i] for i in range(3)],
+        dim=1,
+    )
+    th.testing.assert_close(model.critic.q_with_own_actions(observations, stored, own), expected)
+
+
+def test_target_networks_follow_by_polyak_averaging():
+    model = MADDPG("MlpPolicy", small_env(), **dict(SMALL, learning_starts=200)).learn(200)
+    tau = model.tau
+    targets_before = [p.detach().clone() for p in model.critic_target.parameters()]
+    model.train(gradient_steps=1, batch_size=16)
+    for online, target, before in zip(model.critic.parameters(), model.critic_target.parameters(), targets_before):
+        th.testing.assert_close(target, (1 - tau) * before + tau * online.detach())
+
+
+@pytest.mark.parametrize("num_cpus", [0, 2])
+def test_rows_regroup_into_joint_transitions(num_cpus):
+    env = small_env(n_envs=3, num_cpus=num_cpus)
+    model = MADDPG("MlpPolicy", env, **dict(SMALL, learning_starts=10_000))
+    model.learn(env.num_envs * 2)
+    buffer = model.replay_buffer
+    positions = env.get_attr("uav_positions")  # after 2 steps
+    for row in range(env.num_envs):
+        sub_env, uav = divmod(row, 3)
+        np.testing.assert_allclose(buffer.next_observations[1, sub_env, uav, 2:4], positions[row][uav], atol=1e-6)
+    # predict on rows == the actor on the regrouped joint observation
+    observations = env.reset()
+    joint = th.as_tensor(observations).reshape(3, 3, -1)
+    expected = model.actor(joint).reshape(9, 2).detach().numpy()
+    np.testing.assert_allclose(model.predict(observations, deterministic=True)[0], expected, atol=1e-6)
+    env.close()
+
+
+def test_predict_on_a_pettingzoo_observation_dict():
+    model = MATD3("MlpPolicy", small_env(), **SMALL)
+    env = mutapp_v0.parallel_env()
+    observations, _ = env.reset(seed=0)
+    actions, _ = model.predict(observations, deterministic=True)
+    assert set(actions) == set(env.agents)
+    rows = np.stack([observations[agent] for agent in env.agents])
+    np.testing.assert_array_equal(np.stack(list(actions.values())), model.predict(rows, deterministic=True)[0])
+    env.step(actions)
+
+
+def test_rows_must_be_a_multiple_of_the_agents():
+    model = MADDPG("MlpPolicy", small_env(), **SMALL)
+    with pytest.raises(ValueError, match="multiple of n_agents"):
+        model.predict(np.zeros((4, model.observation_space.shape[0]), dtype=np.float32))

@@ -1,0 +1,124 @@
+"""stapp train: config schema, tiny runs of every algorithm, determinism, resume, timeouts in the replay buffer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from stable_baselines3 import TD3
+
+from stapp_sb3.cli import main
+from stapp_sb3.config import config_from_dict
+from stapp_sb3.training import TrainConfig, latest_checkpoint, load_train_config, train
+from stapp_sb3.vec import make_vec_env
+
+
+def tiny_config(tmp_path, **overrides) -> TrainConfig:
+    values = dict(
+        algo="td3", n_envs=2, total_timesteps=600, learning_starts=120, batch_size=32, net_arch=[16, 16],
+        eval_freq=300, eval_episodes=3, checkpoint_freq=0, max_steps=10, buffer_size=5_000,
+        log_dir=str(tmp_path), progress_bar=False, verbose=0, device="cpu",
+    )
+    values.update(overrides)
+    return config_from_dict(TrainConfig, values)
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg", "maddpg", "matd3"])
+def test_tiny_run_writes_the_run_folder(tmp_path, algo):
+    result = train(tiny_config(tmp_path, algo=algo))
+    run_dir = result.run_dir
+    assert run_dir.name.startswith(f"mutapp_n3d2__{algo}__0__")
+    for name in ("config.yaml", "hyperparameters.md", "progress.csv", "final_model.zip", "best_model.zip"):
+        assert (run_dir / name).is_file(), name
+    assert list((run_dir / "checkpoints").glob("model_*_steps.zip"))
+    assert [entry["timesteps"] for entry in result.eval_history] == [300, 600]
+    assert set(result.eval_history[0]) >= {"tcr", "cpbaa", "cpbat", "mean_reward"}
+    assert "eval/tcr" in (run_dir / "progress.csv").read_text().splitlines()[0]
+    assert load_train_config(run_dir / "config.yaml") == tiny_config(tmp_path, algo=algo)
+
+
+def test_same_seed_same_run(tmp_path):
+    first = train(tiny_config(tmp_path / "a", algo="matd3"))
+    second = train(tiny_config(tmp_path / "b", algo="matd3"))
+    third = train(tiny_config(tmp_path / "c", algo="matd3", seed=1))
+    strip = [{k: v for k, v in entry.items() if k != "time"} for entry in first.eval_history]
+    assert strip == [{k: v for k, v in entry.items() if k != "time"} for entry in second.eval_history]
+    observations = make_vec_env(2, seed=3).reset()
+    first_actions = first.model.predict(observations, deterministic=True)[0]
+    np.testing.assert_array_equal(first_actions, second.model.predict(observations, deterministic=True)[0])
+    assert not np.allclose(first_actions, third.model.predict(observations, deterministic=True)[0])
+
+
+def test_resume_continues_the_step_counter(tmp_path):
+    config = tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0)
+    first = train(config)
+    assert first.model.num_timesteps == 300 and (first.run_dir / "checkpoints" / "replay_buffer.pkl").is_file()
+    code = main(["train", "--resume", str(first.run_dir), "--total-timesteps", "600"])
+    assert code == 0
+    assert latest_checkpoint(first.run_dir).name == "model_600_steps.zip"
+    assert (first.run_dir / "progress_until_300.csv").is_file()
+
+
+def test_interrupt_saves_a_checkpoint(tmp_path):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Interrupt(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= 240:
+                raise KeyboardInterrupt
+            return True
+
+    result = train(tiny_config(tmp_path, eval_freq=0), extra_callbacks=[Interrupt()])
+    assert result.interrupted and latest_checkpoint(result.run_dir).name == "model_240_steps.zip"
+    assert not (result.run_dir / "final_model.zip").exists()
+
+
+def test_cli_flags_override_the_yaml(tmp_path, capsys):
+    config_file = tmp_path / "run.yaml"
+    config_file.write_text(yaml.safe_dump({"algo": "ddpg", "sigma": 0.2, "total_timesteps": 240}))
+    code = main(["train", "--config", str(config_file), "--sigma", "0.3", "--n-envs", "1", "--learning-starts", "60",
+                 "--batch-size", "16", "--net-arch", "8", "8", "--eval-freq", "0", "--log-dir", str(tmp_path),
+                 "--no-progress-bar", "--verbose", "0"])
+    assert code == 0
+    (run_dir,) = tmp_path.glob("mutapp_n3d2__ddpg__*")
+    used = load_train_config(run_dir / "config.yaml")
+    assert (used.algo, used.sigma, used.total_timesteps, used.net_arch) == ("ddpg", 0.3, 240, [8, 8])
+
+
+@pytest.mark.parametrize(
+    ("document", "message"),
+    [
+        ({"learnning_rate": 0.001}, "unknown key 'learnning_rate'"),
+        ({"sigma": "wide"}, "sigma: expected a finite number"),
+        ({"n_envs": 2.5}, "n_envs: expected an integer"),
+        ({"algo": "ppo"}, "algo: expected one of"),
+        ({"net_arch": 64}, "net_arch: expected a list"),
+        ({"gamma": 1.5}, r"gamma: expected a number in \(0, 1\]"),
+        ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
+        ({"n_uavs": 0}, "n_uavs"),
+    ],
+)
+def test_config_errors_name_the_key(tmp_path, document, message):
+    config_file = tmp_path / "bad.yaml"
+    config_file.write_text(yaml.safe_dump(document))
+    with pytest.raises(ValueError, match=message):
+        config = load_train_config(config_file)
+        train(config)
+
+
+def test_unreadable_yaml(tmp_path, capsys):
+    config_file = tmp_path / "broken.yaml"
+    config_file.write_text("algo: [td3\n")
+    assert main(["train", "--config", str(config_file)]) == 2
+    assert "broken.yaml: not valid YAML" in capsys.readouterr().err
+
+
+def test_replay_buffer_stores_time_limits_as_timeouts():
+    vec_env = make_vec_env(n_envs=2, seed=0, max_steps=5)
+    model = TD3("MlpPolicy", vec_env, learning_starts=1_000, buffer_size=1_000, seed=0)
+    model.learn(vec_env.num_envs * 5)  # exactly one episode per sub-env, ended by the time limit
+    buffer = model.replay_buffer
+    assert buffer.dones[4].all() and buffer.timeouts[4].all()
+    assert not buffer.dones[:4].any() and not buffer.timeouts[:4].any()
+    samples = buffer._get_samples(np.array([4]))
+    assert samples.dones.sum() == 0  # what TD3 bootstraps from: not a terminal
