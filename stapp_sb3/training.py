@@ -2,7 +2,8 @@
 
 A run folder ``logs/{env}__{algo}__{seed}__{time}/`` holds ``config.yaml`` (the config used), ``hyperparameters.md``
 (the table logged at start), SB3's logs (``progress.csv``, tensorboard events), ``checkpoints/`` (periodic models
-and the latest replay buffer), ``best_model.zip`` (best evaluation TCR) and ``final_model.zip``.
+and the latest replay buffer), ``episodes/`` (MCAP files of evaluation episodes, with ``mcap_every``),
+``best_model.zip`` (best evaluation TCR) and ``final_model.zip``.
 """
 
 from __future__ import annotations
@@ -79,6 +80,8 @@ class TrainConfig:
     eval_scenarios: str | None = option(None, "stapp-scenarios/1 file for evaluation (None: a generated set)")
     eval_episodes: int = option(100, "layouts of the generated evaluation set")
     eval_seed: int = option(20191115, "seed of the generated evaluation set")
+    mcap_every: int = option(0, "every this many evaluations, write mcap_episodes of them to episodes/*.mcap (0: never)")
+    mcap_episodes: int = option(3, "evaluation episodes per MCAP file")
     checkpoint_freq: int = option(200_000, "timesteps between checkpoints (0: only at the end)")
     save_replay_buffer: bool = option(True, "keep the latest replay buffer with the checkpoints (for --resume)")
     time_limit: float | None = option(None, "stop training after this many seconds of wall time")
@@ -92,7 +95,7 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
-        for name in ("num_cpus", "learning_starts", "eval_freq", "checkpoint_freq"):
+        for name in ("num_cpus", "learning_starts", "eval_freq", "checkpoint_freq", "mcap_every", "mcap_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         for name in ("learning_rate", "tau", "gamma"):
@@ -187,12 +190,16 @@ def evaluation_layouts(config: TrainConfig) -> list[Layout]:
 class ScenarioEvalCallback(BaseCallback):
     """Every ``eval_freq`` timesteps: evaluate the current policy on fixed layouts, log ``eval/*`` through the
     SB3 logger, and keep the best model by TCR (ties: fewer collisions) as ``best_model.zip``.
-    ``on_evaluation(metrics)`` returning False stops training (Optuna's pruning uses it)."""
+    ``on_evaluation(metrics)`` returning False stops training (Optuna's pruning uses it). Every ``mcap_every``
+    evaluations, the first ``mcap_episodes`` evaluated episodes go to ``episodes/eval_{timesteps}.mcap``."""
 
     def __init__(self, layouts: list[Layout], env_kwargs: dict[str, Any], eval_freq: int, run_dir: Path,
-                 on_evaluation: Callable[[dict[str, float]], bool] | None = None) -> None:
+                 on_evaluation: Callable[[dict[str, float]], bool] | None = None,
+                 mcap_every: int = 0, mcap_episodes: int = 3) -> None:
         super().__init__()
         self.on_evaluation = on_evaluation
+        self.mcap_every = mcap_every
+        self.mcap_episodes = mcap_episodes
         self.layouts = layouts
         self.env_kwargs = dict(env_kwargs, action_noise=0.0)
         self.eval_freq = eval_freq
@@ -228,6 +235,15 @@ class ScenarioEvalCallback(BaseCallback):
             self.logger.record(f"eval/{key}", value)
         self.logger.dump(self.num_timesteps)
         self.history.append({"timesteps": self.num_timesteps, "time": time.time(), **metrics})
+        if self.mcap_every and len(self.history) % self.mcap_every == 0:
+            from stapp_sb3.recording import write_mcap
+
+            write_mcap(
+                self.run_dir / "episodes" / f"eval_{self.num_timesteps}.mcap",
+                result.records[: self.mcap_episodes],
+                {"env_config": self.env_kwargs, "policy": f"training@{self.num_timesteps}", "seed": None,
+                 "scenarios": None},
+            )
         score = (metrics["tcr"], -(metrics["cpbaa"] + metrics["cpbat"]))
         if self.best_score is None or score > self.best_score:
             self.best_score = score
@@ -340,7 +356,8 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
             print(table)
     model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
 
-    evaluation = ScenarioEvalCallback(layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation)
+    evaluation = ScenarioEvalCallback(layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation,
+                                      config.mcap_every, config.mcap_episodes)
     checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
     callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
     if config.time_limit is not None:

@@ -37,6 +37,14 @@ def test_tiny_run_writes_the_run_folder(tmp_path, algo):
     assert load_train_config(run_dir / "config.yaml") == tiny_config(tmp_path, algo=algo)
 
 
+def test_evaluation_episodes_recorded_to_mcap(tmp_path):
+    from stapp_sb3.recording import read_mcap
+
+    result = train(tiny_config(tmp_path, mcap_every=2, mcap_episodes=2))
+    (recording,) = (result.run_dir / "episodes").glob("*.mcap")
+    assert recording.name == "eval_600.mcap" and len(read_mcap(recording)) == 2
+
+
 def test_same_seed_same_run(tmp_path):
     first = train(tiny_config(tmp_path / "a", algo="matd3"))
     second = train(tiny_config(tmp_path / "b", algo="matd3"))
