@@ -60,6 +60,9 @@ class DivergenceCallback(BaseCallback):
         self.diverged = False
 
     def weights_finite(self) -> bool:
+        """Whether every policy weight is finite (True before a model is attached)."""
+        if getattr(self, "model", None) is None:
+            return True
         return all(bool(torch.isfinite(parameter).all()) for parameter in self.model.policy.parameters())
 
     def _on_step(self) -> bool:
@@ -89,7 +92,7 @@ class TrialObjective:
         try:
             result = train(config, run_dir=run_dir, extra_callbacks=[divergence], on_evaluation=reporter)
         except Exception as error:
-            if divergence.model is not None and not divergence.weights_finite():
+            if not divergence.weights_finite():
                 raise optuna.TrialPruned(f"diverged: {type(error).__name__} with non-finite weights") from error
             raise
         if divergence.diverged:

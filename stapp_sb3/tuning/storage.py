@@ -99,10 +99,10 @@ def fail_dead_worker_trials(study: optuna.Study, storage: BaseStorage, max_retry
             continue
         trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
         try:
+            storage.set_trial_system_attr(trial_id, "fail_reason", f"worker pid {worker['pid']} on {host} died")
             storage.set_trial_state_values(trial_id, TrialState.FAIL)
         except optuna.exceptions.UpdateFinishedTrialError:
             continue  # another process on this host handled it first
-        storage.set_trial_system_attr(trial_id, "fail_reason", f"worker pid {worker['pid']} on {host} died")
         failed.append(trial)
         retries = int(trial.user_attrs.get("retries", 0))
         if retries < max_retry:

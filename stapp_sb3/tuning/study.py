@@ -43,8 +43,9 @@ def make_pruner(study_config: StudyConfig) -> optuna.pruners.BasePruner:
         return optuna.pruners.NopPruner()
     if study_config.pruner == "halving":
         return optuna.pruners.SuccessiveHalvingPruner(min_resource=1, reduction_factor=3)
+    # Steps are evaluation numbers from 1; MedianPruner may prune at step >= n_warmup_steps.
     return optuna.pruners.MedianPruner(n_startup_trials=study_config.n_startup_trials,
-                                       n_warmup_steps=study_config.n_warmup_evaluations)
+                                       n_warmup_steps=study_config.n_warmup_evaluations + 1)
 
 
 def storage_for(storage_url: str | None, study_name: str, log_dir: str | Path, study_config: StudyConfig) -> BaseStorage:

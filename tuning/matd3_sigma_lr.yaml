@@ -1,0 +1,26 @@
+# Evidence study (docs/tuning.md): sigma and the actor/critic learning rates of MATD3 at N=3, ~80 s per trial on
+# 2 shared CPU cores. Everything else keeps TrainConfig's defaults (gamma 0.95, tau 0.01, batch 256, noise 0.2).
+algo: matd3
+objective: tcr
+budget: 144000           # 6,000 vector steps of 8 envs x 3 UAVs
+n_evaluations: 3
+search: [sigma, learning_rate, critic_learning_rate]
+sampler: tpe
+n_startup_trials: 10
+pruner: median
+n_warmup_evaluations: 1
+population_size: 20
+seed: 0
+max_retry: 2
+heartbeat_interval: 60
+grace_period: 180
+train:
+  n_uavs: 3
+  n_envs: 8
+  learning_starts: 2400
+  eval_episodes: 50
+  eval_seed: 20191115
+  checkpoint_freq: 0
+  save_replay_buffer: false
+  progress_bar: false
+  verbose: 0
