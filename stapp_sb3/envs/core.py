@@ -116,6 +116,7 @@ class StepRules:
         self.by_kind = np.zeros((n_entities, 2), dtype=np.int64)
         self.by_kind[uav_columns, 0] = 1
         self.by_kind[threat_columns, 1] = 1
+        self._uncovered = np.full(n_targets, -1)
 
     def terms(self, distances: np.ndarray) -> StepTerms:
         """Reward terms (paper Algorithms 1-3), real collisions (eq. 5) and completion.
@@ -139,7 +140,7 @@ class StepRules:
             r2_r3 = np.zeros((len(distances), 2))
             collisions = np.zeros((len(distances), 2), dtype=np.int64)
             agent_agent_collisions = agent_threat_collisions = 0
-            covered_by, task_complete = np.full(self.n_targets, -1), False
+            covered_by, task_complete = self._uncovered.copy(), False
         return StepTerms(
             r1,
             r2_r3[:, 0],
