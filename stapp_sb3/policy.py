@@ -14,7 +14,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+from stapp_sb3.pretrained import PRETRAINED_DIR
+
 # Which algorithm class loads a zip, by the module of the policy class recorded in SB3's "data" file.
 # TD3 loads DDPG's zips too (DDPG is TD3 configured); MADDPG loads MATD3's likewise.
 ALGORITHM_BY_POLICY_MODULE = {

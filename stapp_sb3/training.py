@@ -3,12 +3,14 @@
 A run folder ``logs/{env}__{algo}__{seed}__{time}/`` holds ``config.yaml`` (the config used), ``hyperparameters.md``
 (the table logged at start), SB3's logs (``progress.csv``, tensorboard events), ``checkpoints/`` (periodic models
 and the latest replay buffer), ``episodes/`` (MCAP files of evaluation episodes, with ``mcap_every``),
-``best_model.zip`` (best evaluation TCR) and ``final_model.zip``.
+``best_model.zip`` (best evaluation TCR), ``final_model.zip`` and ``run_info.json`` (git revision, wall time).
 """
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +29,7 @@ from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, 
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
 from stapp_sb3.vec import make_vec_env
+from stapp_sb3.version import __version__
 
 ALGORITHMS = ("td3", "ddpg", "maddpg", "matd3")
 ENV_FIELDS = (
@@ -324,6 +327,24 @@ def new_run_dir(config: TrainConfig) -> Path:
     return run_dir
 
 
+def git_revision() -> str:
+    """The revision of the source tree this package runs from ("unknown" outside a git checkout)."""
+    try:
+        revision = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                                  text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).parent,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return revision + ("-dirty" if dirty else "")
+
+
+def _write_run_info(run_dir: Path, info: dict[str, Any]) -> None:
+    path = run_dir / "run_info.json"
+    previous = json.loads(path.read_text()) if path.exists() else {}
+    path.write_text(json.dumps({**previous, **info}, indent=1) + "\n", encoding="utf-8")
+
+
 def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False,
           extra_callbacks: list[BaseCallback] | None = None,
           on_evaluation: Callable[[dict[str, float]], bool] | None = None) -> TrainResult:
@@ -364,6 +385,8 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
         callbacks.append(WallTimeLimitCallback(config.time_limit))
     remaining = max(config.total_timesteps - model.num_timesteps, 0) if resume else config.total_timesteps
     interrupted = False
+    started = time.monotonic()
+    _write_run_info(run_dir, {"git_revision": git_revision(), "stapp_sb3": __version__})
     try:
         model.learn(
             remaining,
@@ -375,6 +398,9 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
     except KeyboardInterrupt:
         interrupted = True
     checkpoints.save_now()
+    previous = json.loads((run_dir / "run_info.json").read_text()).get("wall_seconds", 0.0)
+    _write_run_info(run_dir, {"wall_seconds": previous + time.monotonic() - started,
+                              "timesteps": model.num_timesteps})
     if not interrupted:
         if config.eval_freq and evaluation._last_eval_at != model.num_timesteps:
             evaluation.evaluate_now()
