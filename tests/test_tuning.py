@@ -16,13 +16,13 @@ import optuna
 import pytest
 import torch
 import yaml
+from optuna.storages import RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from stapp_sb3.cli import main
 from stapp_sb3.training import TrainConfig, TrainResult, load_train_config
 from stapp_sb3.tuning import (
     PARAM_SAMPLERS,
-    SEARCH_SPACES,
     StudyConfig,
     TrialObjective,
     create_or_load_study,
@@ -305,7 +305,7 @@ def test_two_workers_on_postgres():
         assert [trial.state for trial in trials] == [TrialState.COMPLETE] * 4
         assert len({trial.user_attrs["worker"]["pid"] for trial in trials}) == 2
     finally:
-        optuna.delete_study(study_name=name, storage=url)
+        optuna.delete_study(study_name=name, storage=open_storage(url, name, "logs", 60, 180, 2))
 
 
 # Dead workers
@@ -354,13 +354,17 @@ def wait_for_training_trial(storage, name: str, process: subprocess.Popen, secon
     raise AssertionError(f"no trial started training within {seconds} s (worker exit code {process.poll()})")
 
 
-def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path):
+@pytest.mark.parametrize("backend", ["journal", "sqlite"])
+def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path, backend):
+    """Journal: the dead pid is found at the next start. SQLite (RDB): the heartbeat goes stale after 2 s."""
     config_path = tmp_path / "study.yaml"
-    config_path.write_text(yaml.safe_dump(tiny_study_values(budget=2400)))
+    config_path.write_text(yaml.safe_dump(tiny_study_values(budget=2400, heartbeat_interval=1, grace_period=2)))
+    storage_url = None if backend == "journal" else f"sqlite:///{tmp_path / 'study.db'}"
     command = [sys.executable, "-m", "stapp_sb3", "tune", "--study-name", "killed", "--study-config",
                str(config_path), "--n-trials", "2", "--log-dir", str(tmp_path)]
-    worker = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    storage = open_storage(None, "killed", tmp_path, 60, 180, 2)
+    worker = subprocess.Popen(command + (["--storage", storage_url] if storage_url else []),
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    storage = open_storage(storage_url, "killed", tmp_path, 1, 2, 2)
     try:
         wait_for_training_trial(storage, "killed", worker, seconds=60)
     finally:
@@ -368,9 +372,16 @@ def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path):
         worker.wait()
     killed = optuna.load_study(study_name="killed", storage=storage).trials[0]
     assert killed.state == TrialState.RUNNING
+    if backend == "sqlite":
+        time.sleep(2.5)
 
-    study = run_study("killed", load_study_config(config_path), n_trials=2, log_dir=str(tmp_path))
+    study = run_study("killed", load_study_config(config_path), n_trials=2, storage_url=storage_url,
+                      log_dir=str(tmp_path))
     trials = study.get_trials()
     assert trials[0].state == TrialState.FAIL
     assert [trial.state for trial in trials[1:]] == [TrialState.COMPLETE] * 2
-    assert trials[1].user_attrs["retry_of"] == 0 and trials[1].params == killed.params
+    assert trials[1].params == killed.params
+    if backend == "journal":
+        assert trials[1].user_attrs["retry_of"] == 0
+    else:
+        assert RetryHeartbeatStaleTrialCallback.retried_trial_number(trials[1]) == 0

@@ -7,7 +7,9 @@ more COMPLETE trials) and a sigma-vs-TCR slice (single objective), or the Pareto
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import optuna
 from optuna.trial import FrozenTrial, TrialState
@@ -77,16 +79,16 @@ def save_plots(study: optuna.Study, out_dir: Path) -> list[Path]:
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     single = len(study.directions) == 1
     tcr = None if single else (lambda trial: trial.values[0])
-    plots = {}
+    plots: dict[str, Callable[[], Any]] = {}
     if complete:
         plots["optimization_history.png"] = lambda: optuna_plots.plot_optimization_history(
             study, target=tcr, target_name="TCR")
         if any("sigma" in trial.params for trial in complete):
             plots["slice_sigma.png"] = lambda: optuna_plots.plot_slice(
                 study, params=["sigma"], target=tcr, target_name="TCR")
-    if len(complete) >= 2:
+    if len(complete) >= 2:  # the importance evaluator ranks by low target values: -TCR on a Pareto front
         plots["param_importances.png"] = lambda: optuna_plots.plot_param_importances(
-            study, target=tcr, target_name="TCR")
+            study, target=None if single else (lambda trial: -trial.values[0]), target_name="TCR")
     if not single and complete:
         plots["pareto_front.png"] = lambda: optuna_plots.plot_pareto_front(
             study, target_names=["TCR", "CPBAA+CPBAT"])
@@ -94,8 +96,8 @@ def save_plots(study: optuna.Study, out_dir: Path) -> list[Path]:
     for name, draw in plots.items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            axes = draw()
-        figure = (axes.flat[0] if hasattr(axes, "flat") else axes).figure
+            draw()
+        figure = plt.gcf()
         figure.savefig(out_dir / name, dpi=120, bbox_inches="tight")
         plt.close(figure)
         written.append(out_dir / name)

@@ -3,7 +3,8 @@
 - No URL: an Optuna journal file ``<log_dir>/optuna/<study>.journal`` (``JournalFileBackend`` with an
   ``open(O_EXCL)`` lock), shared by the worker processes of one machine. ``--storage PATH.journal`` names another.
 - ``sqlite:///...``, ``postgresql://...``, ``mysql://...``: ``RDBStorage`` with a heartbeat; a trial whose heartbeat
-  stops for ``grace_period`` seconds becomes FAIL and ``RetryFailedTrialCallback`` enqueues it again. Several
+  stops for ``grace_period`` seconds becomes FAIL and ``RetryHeartbeatStaleTrialCallback`` (Optuna >= 4.9's
+  name for ``RetryFailedTrialCallback``) enqueues it again. Several
   machines run the same command against one server.
 
 Journal files have no heartbeat, so a worker records its host, pid and process start time in the trial's user
@@ -13,13 +14,15 @@ enqueues their parameters again (at most ``max_retry`` times per original trial)
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import socket
+import warnings
 from pathlib import Path
 from typing import Any
 
 import optuna
-from optuna.storages import BaseStorage, JournalStorage, RDBStorage, RetryFailedTrialCallback
+from optuna.storages import BaseStorage, JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 from optuna.trial import FrozenTrial, TrialState
 
@@ -40,6 +43,17 @@ def redacted(url: str) -> str:
     return f"{scheme}://{user}:***@{host}" if ":" in credentials else url
 
 
+def sqlalchemy_url(url: str) -> str:
+    """``url`` with a driver SQLAlchemy can load: ``postgres://`` is spelled ``postgresql://``, and a plain
+    ``postgresql://`` uses psycopg2 (our ``postgres`` extra) where psycopg 3, SQLAlchemy 2.1's default, is absent."""
+    scheme, separator, rest = url.partition("://")
+    if scheme not in ("postgres", "postgresql"):
+        return url
+    if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2") is not None:
+        return f"postgresql+psycopg2{separator}{rest}"
+    return f"postgresql{separator}{rest}"
+
+
 def open_storage(url: str | None, study_name: str, log_dir: str | Path, heartbeat_interval: int,
                  grace_period: int, max_retry: int) -> BaseStorage:
     """The storage of ``url`` (None: the study's journal file under ``log_dir``); ValueError naming a bad URL."""
@@ -52,11 +66,13 @@ def open_storage(url: str | None, study_name: str, log_dir: str | Path, heartbea
         raise ValueError(f"--storage {redacted(url)}: expected a path ending in .journal or a URL "
                          f"{', '.join(s + '://...' for s in RDB_SCHEMES)}")
     try:
-        return RDBStorage(
-            url, heartbeat_interval=heartbeat_interval, grace_period=grace_period,
-            failed_trial_callback=RetryFailedTrialCallback(max_retry=max_retry),
-            engine_kwargs={"pool_pre_ping": True},
-        )
+        with warnings.catch_warnings():  # heartbeats are experimental in Optuna; we rely on them on purpose
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return RDBStorage(
+                sqlalchemy_url(url), heartbeat_interval=heartbeat_interval, grace_period=grace_period,
+                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=max_retry),
+                engine_kwargs={"pool_pre_ping": True},
+            )
     except Exception as error:  # sqlalchemy and driver errors differ by backend; all mean "cannot use this URL"
         raise ValueError(f"--storage {redacted(url)}: cannot open ({type(error).__name__}: "
                          f"{str(error).splitlines()[0] if str(error) else 'no detail'})") from None

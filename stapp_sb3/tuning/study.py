@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import multiprocessing
 import time
+import warnings
 from pathlib import Path
 
 import optuna
 import torch
 from optuna.storages import BaseStorage, JournalStorage
+from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
 
 from stapp_sb3.tuning.objective import TrialObjective
@@ -23,8 +25,10 @@ from stapp_sb3.tuning.study_config import StudyConfig
 COUNTED_STATES = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
 
 
-def study_directions(study_config: StudyConfig) -> list[str]:
-    return ["maximize"] if study_config.objective == "tcr" else ["maximize", "minimize"]
+def study_directions(study_config: StudyConfig) -> list[StudyDirection]:
+    if study_config.objective == "tcr":
+        return [StudyDirection.MAXIMIZE]
+    return [StudyDirection.MAXIMIZE, StudyDirection.MINIMIZE]
 
 
 def make_sampler(study_config: StudyConfig, seed: int) -> optuna.samplers.BaseSampler:
@@ -48,7 +52,8 @@ def make_pruner(study_config: StudyConfig) -> optuna.pruners.BasePruner:
                                        n_warmup_steps=study_config.n_warmup_evaluations + 1)
 
 
-def storage_for(storage_url: str | None, study_name: str, log_dir: str | Path, study_config: StudyConfig) -> BaseStorage:
+def storage_for(storage_url: str | None, study_name: str, log_dir: str | Path,
+                study_config: StudyConfig) -> BaseStorage:
     return open_storage(storage_url, study_name, log_dir, study_config.heartbeat_interval,
                         study_config.grace_period, study_config.max_retry)
 
@@ -72,7 +77,11 @@ def recover_dead_trials(study: optuna.Study, storage: BaseStorage, study_config:
     """Trials of dead workers become FAIL and are enqueued again (journal: pid check; RDB: heartbeat)."""
     if isinstance(storage, JournalStorage):
         return fail_dead_worker_trials(study, storage, study_config.max_retry)
-    return [study.trials[number] for number in optuna.storages.fail_stale_trials(study) or []]
+    running = {trial.number for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+    return [trial for trial in study.get_trials(deepcopy=False, states=(TrialState.FAIL,)) if trial.number in running]
 
 
 def counted_trials(study: optuna.Study) -> int:
