@@ -21,8 +21,12 @@ from stapp_sb3.evaluation import evaluate
 from stapp_sb3.training import TrainConfig, evaluation_layouts, train
 
 # Paper, Table 1 (N_U = 3, 150,000 training episodes): sigma -> (CPBAA, CPBAT, TCR).
-PAPER_TABLE1 = {0.0: (0.0042, 0.0204, 0.8995), 0.1: (0.0036, 0.0199, 0.9101),
-                0.2: (0.0038, 0.0208, 0.9086), 0.3: (0.0045, 0.0197, 0.8287)}
+PAPER_TABLE1 = {
+    0.0: (0.0042, 0.0204, 0.8995),
+    0.1: (0.0036, 0.0199, 0.9101),
+    0.2: (0.0038, 0.0208, 0.9086),
+    0.3: (0.0045, 0.0197, 0.8287),
+}
 N_EVALUATIONS = 10
 
 
@@ -32,9 +36,17 @@ def threats_for(n_uavs: int) -> int:
 
 
 def run_config(base: TrainConfig, budget: int, run_dir: Path, **changes: Any) -> TrainConfig:
-    return dataclasses.replace(base, total_timesteps=budget, eval_freq=max(budget // N_EVALUATIONS, 1),
-                               checkpoint_freq=0, save_replay_buffer=False, log_dir=str(run_dir),
-                               progress_bar=False, verbose=0, **changes)
+    return dataclasses.replace(
+        base,
+        total_timesteps=budget,
+        eval_freq=max(budget // N_EVALUATIONS, 1),
+        checkpoint_freq=0,
+        save_replay_buffer=False,
+        log_dir=str(run_dir),
+        progress_bar=False,
+        verbose=0,
+        **changes,
+    )
 
 
 def classical_summary(config: TrainConfig) -> dict[str, Any]:
@@ -60,37 +72,65 @@ def _runs(base: TrainConfig, budget: int, seeds: int, work_dir: Path, changes: d
         config = run_config(base, budget, work_dir, seed=seed, **changes)
         started = time.time()
         result = train(config)
-        runs.append({"seed": seed, "started": started, "wall_seconds": time.time() - started,
-                     "history": result.eval_history, "final": result.eval_history[-1], "run_dir": str(result.run_dir)})
+        runs.append(
+            {
+                "seed": seed,
+                "started": started,
+                "wall_seconds": time.time() - started,
+                "history": result.eval_history,
+                "final": result.eval_history[-1],
+                "run_dir": str(result.run_dir),
+            }
+        )
     return runs
 
 
-def reproduce_table1(out_dir: Path, budget: int, seeds: int, base: TrainConfig | None = None,
-                     sigmas: Sequence[float] = (0.0, 0.1, 0.2, 0.3), command: str = "") -> str:
+def reproduce_table1(
+    out_dir: Path,
+    budget: int,
+    seeds: int,
+    base: TrainConfig | None = None,
+    sigmas: Sequence[float] = (0.0, 0.1, 0.2, 0.3),
+    command: str = "",
+) -> str:
     """Sigma sweep at N=3; writes table1.md, table1.json and table1.png; returns the markdown."""
     base = base or TrainConfig()
     started = time.monotonic()
     results = {sigma: _runs(base, budget, seeds, out_dir / "runs", {"sigma": sigma}) for sigma in sigmas}
     classical = classical_summary(run_config(base, budget, out_dir / "runs"))
     lines = [
-        f"# Table 1 reproduced: sigma at N=3 ({base.algo}, {budget} timesteps per run, {seeds} seeds)", "",
-        f"Command: `{command}`  ", f"Wall time: {time.monotonic() - started:.0f} s", "",
-        f"Evaluated on {base.eval_episodes} layouts generated from seed {base.eval_seed}; mean ± std over seeds.", "",
-        "| sigma | CPBAA | CPBAT | TCR | paper CPBAA | paper CPBAT | paper TCR |", "|---|---|---|---|---|---|---|",
+        f"# Table 1 reproduced: sigma at N=3 ({base.algo}, {budget} timesteps per run, {seeds} seeds)",
+        "",
+        f"Command: `{command}`  ",
+        f"Wall time: {time.monotonic() - started:.0f} s",
+        "",
+        f"Evaluated on {base.eval_episodes} layouts generated from seed {base.eval_seed}; mean ± std over seeds.",
+        "",
+        "| sigma | CPBAA | CPBAT | TCR | paper CPBAA | paper CPBAT | paper TCR |",
+        "|---|---|---|---|---|---|---|",
     ]
     for sigma, runs in results.items():
         finals = [run["final"] for run in runs]
         paper = PAPER_TABLE1.get(sigma)
         paper_cells = [f"{100 * value:.2f}%" for value in paper] if paper else ["-", "-", "-"]
-        lines.append(f"| {sigma} | {_percent([f['cpbaa'] for f in finals])} | {_percent([f['cpbat'] for f in finals])}"
-                     f" | {_percent([f['tcr'] for f in finals])} | " + " | ".join(paper_cells) + " |")
-    lines.append(f"| classical planner | {100 * classical['cpbaa']:.2f}% | {100 * classical['cpbat']:.2f}% |"
-                 f" {100 * classical['tcr']:.2f}% | | | |")
+        lines.append(
+            f"| {sigma} | {_percent([f['cpbaa'] for f in finals])} | {_percent([f['cpbat'] for f in finals])}"
+            f" | {_percent([f['tcr'] for f in finals])} | " + " | ".join(paper_cells) + " |"
+        )
+    lines.append(
+        f"| classical planner | {100 * classical['cpbaa']:.2f}% | {100 * classical['cpbat']:.2f}% |"
+        f" {100 * classical['tcr']:.2f}% | | | |"
+    )
     markdown = "\n".join(lines) + "\n\n![table1](table1.png)\n"
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "table1.md").write_text(markdown, encoding="utf-8")
-    (out_dir / "table1.json").write_text(json.dumps({"budget": budget, "results": {str(k): v for k, v in results.items()},
-                                                     "classical": classical}, indent=1, default=float))
+    (out_dir / "table1.json").write_text(
+        json.dumps(
+            {"budget": budget, "results": {str(k): v for k, v in results.items()}, "classical": classical},
+            indent=1,
+            default=float,
+        )
+    )
     _plot_table1(out_dir / "table1.png", results, classical)
     return markdown
 
@@ -105,11 +145,16 @@ def _plot_table1(path: Path, results: dict[float, list[dict]], classical: dict[s
     figure, axes = plt.subplots(1, 3, figsize=(12, 3.5))
     for axis, key, label in zip(axes, ("tcr", "cpbaa", "cpbat"), ("TCR", "CPBAA", "CPBAT")):
         values = [[run["final"][key] for run in results[sigma]] for sigma in sigmas]
-        axis.errorbar(sigmas, [np.mean(v) for v in values], yerr=[np.std(v) for v in values], marker="o",
-                      capsize=3, label="ours")
+        axis.errorbar(
+            sigmas, [np.mean(v) for v in values], yerr=[np.std(v) for v in values], marker="o", capsize=3, label="ours"
+        )
         paper_index = {"cpbaa": 0, "cpbat": 1, "tcr": 2}[key]
-        axis.plot(sigmas, [PAPER_TABLE1[s][paper_index] if s in PAPER_TABLE1 else np.nan for s in sigmas],
-                  "s--", label="paper")
+        axis.plot(
+            sigmas,
+            [PAPER_TABLE1[s][paper_index] if s in PAPER_TABLE1 else np.nan for s in sigmas],
+            "s--",
+            label="paper",
+        )
         axis.axhline(classical[key], color="gray", ls=":", label="classical planner")
         axis.set_xlabel("sigma")
         axis.set_title(label)
@@ -119,31 +164,48 @@ def _plot_table1(path: Path, results: dict[float, list[dict]], classical: dict[s
     plt.close(figure)
 
 
-def reproduce_scaling(out_dir: Path, budget: int, seeds: int, base: TrainConfig | None = None,
-                      sizes: Sequence[int] = (3, 4, 5), command: str = "") -> str:
+def reproduce_scaling(
+    out_dir: Path,
+    budget: int,
+    seeds: int,
+    base: TrainConfig | None = None,
+    sizes: Sequence[int] = (3, 4, 5),
+    command: str = "",
+) -> str:
     """N = 3, 4, 5 at sigma 0.1: curves of reward, CPBAA, CPBAT, TCR and time to convergence (Figs. 7-9)."""
     base = base or TrainConfig()
     started = time.monotonic()
-    results = {n: _runs(base, budget, seeds, out_dir / "runs", {"n_uavs": n, "n_threats": threats_for(n), "sigma": 0.1})
-               for n in sizes}
+    results = {
+        n: _runs(base, budget, seeds, out_dir / "runs", {"n_uavs": n, "n_threats": threats_for(n), "sigma": 0.1})
+        for n in sizes
+    }
     lines = [
         f"# Scaling reproduced: N = {', '.join(map(str, sizes))} at sigma 0.1 ({base.algo}, {budget} timesteps, "
-        f"{seeds} seeds)", "", f"Command: `{command}`  ", f"Wall time: {time.monotonic() - started:.0f} s", "",
-        "Time to convergence: wall time until the evaluation TCR first reaches 95% of the run's best.", "",
-        "| N_U | N_D | TCR | CPBAA | CPBAT | time to convergence (s) | classical TCR |", "|---|---|---|---|---|---|---|",
+        f"{seeds} seeds)",
+        "",
+        f"Command: `{command}`  ",
+        f"Wall time: {time.monotonic() - started:.0f} s",
+        "",
+        "Time to convergence: wall time until the evaluation TCR first reaches 95% of the run's best.",
+        "",
+        "| N_U | N_D | TCR | CPBAA | CPBAT | time to convergence (s) | classical TCR |",
+        "|---|---|---|---|---|---|---|",
     ]
     for n, runs in results.items():
         finals = [run["final"] for run in runs]
         convergence = [_time_to_convergence(run) for run in runs]
         classical = classical_summary(run_config(base, budget, out_dir, n_uavs=n, n_threats=threats_for(n)))
-        lines.append(f"| {n} | {threats_for(n)} | {_percent([f['tcr'] for f in finals])} |"
-                     f" {_percent([f['cpbaa'] for f in finals])} | {_percent([f['cpbat'] for f in finals])} |"
-                     f" {np.mean(convergence):.0f} ± {np.std(convergence):.0f} | {100 * classical['tcr']:.1f}% |")
+        lines.append(
+            f"| {n} | {threats_for(n)} | {_percent([f['tcr'] for f in finals])} |"
+            f" {_percent([f['cpbaa'] for f in finals])} | {_percent([f['cpbat'] for f in finals])} |"
+            f" {np.mean(convergence):.0f} ± {np.std(convergence):.0f} | {100 * classical['tcr']:.1f}% |"
+        )
     markdown = "\n".join(lines) + "\n\n![scaling](scaling.png)\n"
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "scaling.md").write_text(markdown, encoding="utf-8")
-    (out_dir / "scaling.json").write_text(json.dumps({"budget": budget, "results": {str(k): v for k, v in results.items()}},
-                                                     indent=1, default=float))
+    (out_dir / "scaling.json").write_text(
+        json.dumps({"budget": budget, "results": {str(k): v for k, v in results.items()}}, indent=1, default=float)
+    )
     _plot_scaling(out_dir / "scaling.png", results)
     return markdown
 
@@ -166,13 +228,18 @@ def _plot_scaling(path: Path, results: dict[int, list[dict]]) -> None:
         for axis, key in zip(axes[:4], ("mean_reward", "cpbaa", "cpbat", "tcr")):
             values = np.array([[entry[key] for entry in run["history"]] for run in runs])
             axis.plot(steps, values.mean(axis=0), label=f"N={n}")
-            axis.fill_between(steps, values.mean(axis=0) - values.std(axis=0), values.mean(axis=0) + values.std(axis=0),
-                              alpha=0.2)
+            axis.fill_between(
+                steps, values.mean(axis=0) - values.std(axis=0), values.mean(axis=0) + values.std(axis=0), alpha=0.2
+            )
             axis.set_title(key)
             axis.set_xlabel("timesteps")
     convergence = {n: [_time_to_convergence(run) for run in runs] for n, runs in results.items()}
-    axes[4].bar([str(n) for n in convergence], [np.mean(v) for v in convergence.values()],
-                yerr=[np.std(v) for v in convergence.values()], capsize=3)
+    axes[4].bar(
+        [str(n) for n in convergence],
+        [np.mean(v) for v in convergence.values()],
+        yerr=[np.std(v) for v in convergence.values()],
+        capsize=3,
+    )
     axes[4].set_title("time to convergence (s)")
     axes[4].set_xlabel("N_U")
     axes[0].legend()

@@ -12,9 +12,9 @@ import json
 import re
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -33,7 +33,15 @@ from stapp_sb3.version import __version__
 
 ALGORITHMS = ("td3", "ddpg", "maddpg", "matd3")
 ENV_FIELDS = (
-    "n_uavs", "n_targets", "n_threats", "sigma", "max_steps", "target_speed", "max_speed", "dt", "action_noise",
+    "n_uavs",
+    "n_targets",
+    "n_threats",
+    "sigma",
+    "max_steps",
+    "target_speed",
+    "max_speed",
+    "dt",
+    "action_noise",
     "reward_mode",
 )
 
@@ -83,7 +91,9 @@ class TrainConfig:
     eval_scenarios: str | None = option(None, "stapp-scenarios/1 file for evaluation (None: a generated set)")
     eval_episodes: int = option(100, "layouts of the generated evaluation set")
     eval_seed: int = option(20191115, "seed of the generated evaluation set")
-    mcap_every: int = option(0, "every this many evaluations, write mcap_episodes of them to episodes/*.mcap (0: never)")
+    mcap_every: int = option(
+        0, "every this many evaluations, write mcap_episodes of them to episodes/*.mcap (0: never)"
+    )
     mcap_episodes: int = option(3, "evaluation episodes per MCAP file")
     checkpoint_freq: int = option(200_000, "timesteps between checkpoints (0: only at the end)")
     save_replay_buffer: bool = option(True, "keep the latest replay buffer with the checkpoints (for --resume)")
@@ -93,8 +103,16 @@ class TrainConfig:
     verbose: int = option(1, "SB3 verbosity")
 
     def validate(self) -> None:
-        positive = ("n_envs", "total_timesteps", "buffer_size", "batch_size", "train_freq", "gradient_steps",
-                    "policy_delay", "eval_episodes")
+        positive = (
+            "n_envs",
+            "total_timesteps",
+            "buffer_size",
+            "batch_size",
+            "train_freq",
+            "gradient_steps",
+            "policy_delay",
+            "eval_episodes",
+        )
         for name in positive:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
@@ -185,8 +203,13 @@ def evaluation_layouts(config: TrainConfig) -> list[Layout]:
     if config.eval_scenarios is not None:
         return load_scenarios(config.eval_scenarios).layouts
     return generate_scenarios(
-        config.eval_episodes, config.eval_seed, config.n_uavs, config.n_targets, config.n_threats,
-        config.target_speed, prefix="eval",
+        config.eval_episodes,
+        config.eval_seed,
+        config.n_uavs,
+        config.n_targets,
+        config.n_threats,
+        config.target_speed,
+        prefix="eval",
     ).layouts
 
 
@@ -196,9 +219,16 @@ class ScenarioEvalCallback(BaseCallback):
     ``on_evaluation(metrics)`` returning False stops training (Optuna's pruning uses it). Every ``mcap_every``
     evaluations, the first ``mcap_episodes`` evaluated episodes go to ``episodes/eval_{timesteps}.mcap``."""
 
-    def __init__(self, layouts: list[Layout], env_kwargs: dict[str, Any], eval_freq: int, run_dir: Path,
-                 on_evaluation: Callable[[dict[str, float]], bool] | None = None,
-                 mcap_every: int = 0, mcap_episodes: int = 3) -> None:
+    def __init__(
+        self,
+        layouts: list[Layout],
+        env_kwargs: dict[str, Any],
+        eval_freq: int,
+        run_dir: Path,
+        on_evaluation: Callable[[dict[str, float]], bool] | None = None,
+        mcap_every: int = 0,
+        mcap_episodes: int = 3,
+    ) -> None:
         super().__init__()
         self.on_evaluation = on_evaluation
         self.mcap_every = mcap_every
@@ -244,8 +274,12 @@ class ScenarioEvalCallback(BaseCallback):
             write_mcap(
                 self.run_dir / "episodes" / f"eval_{self.num_timesteps}.mcap",
                 result.records[: self.mcap_episodes],
-                {"env_config": self.env_kwargs, "policy": f"training@{self.num_timesteps}", "seed": None,
-                 "scenarios": None},
+                {
+                    "env_config": self.env_kwargs,
+                    "policy": f"training@{self.num_timesteps}",
+                    "seed": None,
+                    "scenarios": None,
+                },
             )
         score = (metrics["tcr"], -(metrics["cpbaa"] + metrics["cpbat"]))
         if self.best_score is None or score > self.best_score:
@@ -330,10 +364,22 @@ def new_run_dir(config: TrainConfig) -> Path:
 def git_revision() -> str:
     """The revision of the source tree this package runs from ("unknown" outside a git checkout)."""
     try:
-        revision = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
-                                  text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).parent,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        revision = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return revision + ("-dirty" if dirty else "")
@@ -345,9 +391,13 @@ def _write_run_info(run_dir: Path, info: dict[str, Any]) -> None:
     path.write_text(json.dumps({**previous, **info}, indent=1) + "\n", encoding="utf-8")
 
 
-def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False,
-          extra_callbacks: list[BaseCallback] | None = None,
-          on_evaluation: Callable[[dict[str, float]], bool] | None = None) -> TrainResult:
+def train(
+    config: TrainConfig,
+    run_dir: Path | None = None,
+    resume: bool = False,
+    extra_callbacks: list[BaseCallback] | None = None,
+    on_evaluation: Callable[[dict[str, float]], bool] | None = None,
+) -> TrainResult:
     """Train ``config`` in ``run_dir`` (a new run folder if None); ``resume`` continues its latest checkpoint.
 
     :param extra_callbacks: more SB3 callbacks for ``learn``
@@ -377,8 +427,9 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
             print(table)
     model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
 
-    evaluation = ScenarioEvalCallback(layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation,
-                                      config.mcap_every, config.mcap_episodes)
+    evaluation = ScenarioEvalCallback(
+        layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation, config.mcap_every, config.mcap_episodes
+    )
     checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
     callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
     if config.time_limit is not None:
@@ -399,8 +450,7 @@ def train(config: TrainConfig, run_dir: Path | None = None, resume: bool = False
         interrupted = True
     checkpoints.save_now()
     previous = json.loads((run_dir / "run_info.json").read_text()).get("wall_seconds", 0.0)
-    _write_run_info(run_dir, {"wall_seconds": previous + time.monotonic() - started,
-                              "timesteps": model.num_timesteps})
+    _write_run_info(run_dir, {"wall_seconds": previous + time.monotonic() - started, "timesteps": model.num_timesteps})
     if not interrupted:
         if config.eval_freq and evaluation._last_eval_at != model.num_timesteps:
             evaluation.evaluate_now()

@@ -141,10 +141,14 @@ class SubEnvVecEnv(VecEnvWrapper):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         self._call("set_attr", attr_name, dict.fromkeys(self._sub_envs_of(indices), value))
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         """Calls the method once per sub-env and returns its answer for each addressed row."""
         rows = self._get_indices(indices)
-        answers = self._call("env_method", method_name, dict.fromkeys(self._sub_envs_of(rows), (method_args, method_kwargs)))
+        answers = self._call(
+            "env_method", method_name, dict.fromkeys(self._sub_envs_of(rows), (method_args, method_kwargs))
+        )
         return [answers[row // self.n_uavs] for row in rows]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:

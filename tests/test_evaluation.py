@@ -43,10 +43,17 @@ def test_metrics_on_synthetic_episodes():
     ]
     summary = summarize(records, [2.5, 1.0])
     # 6 steps x 2 UAVs = 12 UAV-steps; the distance ratio counts the completed episode only: 3.0 / 2.5.
-    assert summary == pytest.approx({
-        "episodes": 2, "tcr": 0.5, "cpbaa": 3 / 12, "cpbat": 1 / 12, "distance_ratio": 1.2,
-        "mean_steps": 3.0, "decision_us_per_step": 3500.0,
-    })
+    assert summary == pytest.approx(
+        {
+            "episodes": 2,
+            "tcr": 0.5,
+            "cpbaa": 3 / 12,
+            "cpbat": 1 / 12,
+            "distance_ratio": 1.2,
+            "mean_steps": 3.0,
+            "decision_us_per_step": 3500.0,
+        }
+    )
     assert summarize(records, [None, 1.0])["distance_ratio"] is None  # moving targets: no optimum
 
 
@@ -68,12 +75,27 @@ def _check_document(document, scenarios):
     assert set(document) == {"format", "policy", "scenarios", "config", "summary", "episodes"}
     assert document["format"] == "stapp-eval/1"
     assert document["config"] == {"max_steps": 50, "dt": 0.1, "max_speed": 1.0, "sigma": 0.1}
-    assert set(document["summary"]) == {"episodes", "tcr", "cpbaa", "cpbat", "distance_ratio", "mean_steps",
-                                        "decision_us_per_step"}
+    assert set(document["summary"]) == {
+        "episodes",
+        "tcr",
+        "cpbaa",
+        "cpbat",
+        "distance_ratio",
+        "mean_steps",
+        "decision_us_per_step",
+    }
     assert document["summary"]["episodes"] == len(document["episodes"]) == len(scenarios)
     for episode, layout in zip(document["episodes"], scenarios.layouts):
-        assert set(episode) == {"id", "completed", "steps", "agent_agent_collisions", "agent_threat_collisions",
-                                "path_length", "agents", "targets"}
+        assert set(episode) == {
+            "id",
+            "completed",
+            "steps",
+            "agent_agent_collisions",
+            "agent_threat_collisions",
+            "path_length",
+            "agents",
+            "targets",
+        }
         agents, targets = np.array(episode["agents"]), np.array(episode["targets"])
         assert episode["id"] == layout.id
         assert agents.shape == (episode["steps"] + 1, 2, 2) and targets.shape == (episode["steps"] + 1, 2, 2)
@@ -97,8 +119,7 @@ def _run(argv, capsys):
 def test_cli_writes_a_valid_document(policy, tmp_path, capsys):
     scenarios = _scenario_file(tmp_path)
     out = tmp_path / "result.json"
-    code, printed, _ = _run(["evaluate", "--policy", policy, "--scenarios", str(scenarios), "--out", str(out)],
-                            capsys)
+    code, printed, _ = _run(["evaluate", "--policy", policy, "--scenarios", str(scenarios), "--out", str(out)], capsys)
     assert code == 0
     assert "| TCR |" in printed and f"| {policy} |" in printed
     document = json.loads(out.read_text())
@@ -115,7 +136,9 @@ def test_same_policy_and_file_give_the_same_document(tmp_path, capsys):
     documents = []
     for name in ("first.json", "second.json"):
         out = tmp_path / name
-        assert _run(["evaluate", "--policy", "random", "--scenarios", str(scenarios), "--out", str(out)], capsys)[0] == 0
+        assert (
+            _run(["evaluate", "--policy", "random", "--scenarios", str(scenarios), "--out", str(out)], capsys)[0] == 0
+        )
         document = json.loads(out.read_text())
         document["summary"].pop("decision_us_per_step")
         documents.append(document)
@@ -126,8 +149,21 @@ def test_same_policy_and_file_give_the_same_document(tmp_path, capsys):
 
 def test_random_layouts_from_a_seed(tmp_path, capsys):
     out = tmp_path / "random.json"
-    argv = ["evaluate", "--policy", "classical", "--episodes", "3", "--seed", "7", "--n-uavs", "4",
-            "--n-threats", "3", "--out", str(out)]
+    argv = [
+        "evaluate",
+        "--policy",
+        "classical",
+        "--episodes",
+        "3",
+        "--seed",
+        "7",
+        "--n-uavs",
+        "4",
+        "--n-threats",
+        "3",
+        "--out",
+        str(out),
+    ]
     assert _run(argv, capsys)[0] == 0
     document = json.loads(out.read_text())
     assert document["scenarios"] is None and document["summary"]["episodes"] == 3

@@ -101,7 +101,10 @@ def test_actor_update_uses_critic_i_at_its_own_action():
     model = MADDPG("MlpPolicy", small_env(), **SMALL)
     observations, stored, own = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2), th.rand(5, 3, 2)
     expected = th.stack(
-        [model.critic(observations, th.where(th.arange(3)[None, :, None] == i, own, stored))[0, :, i] for i in range(3)],
+        [
+            model.critic(observations, th.where(th.arange(3)[None, :, None] == i, own, stored))[0, :, i]
+            for i in range(3)
+        ],
         dim=1,
     )
     th.testing.assert_close(model.critic.q_with_own_actions(observations, stored, own), expected)

@@ -15,9 +15,21 @@ from stapp_sb3.vec import make_vec_env
 
 def tiny_config(tmp_path, **overrides) -> TrainConfig:
     values = dict(
-        algo="td3", n_envs=2, total_timesteps=600, learning_starts=120, batch_size=32, net_arch=[16, 16],
-        eval_freq=300, eval_episodes=3, checkpoint_freq=0, max_steps=10, buffer_size=5_000,
-        log_dir=str(tmp_path), progress_bar=False, verbose=0, device="cpu",
+        algo="td3",
+        n_envs=2,
+        total_timesteps=600,
+        learning_starts=120,
+        batch_size=32,
+        net_arch=[16, 16],
+        eval_freq=300,
+        eval_episodes=3,
+        checkpoint_freq=0,
+        max_steps=10,
+        buffer_size=5_000,
+        log_dir=str(tmp_path),
+        progress_bar=False,
+        verbose=0,
+        device="cpu",
     )
     values.update(overrides)
     return config_from_dict(TrainConfig, values)
@@ -84,9 +96,31 @@ def test_interrupt_saves_a_checkpoint(tmp_path):
 def test_cli_flags_override_the_yaml(tmp_path, capsys):
     config_file = tmp_path / "run.yaml"
     config_file.write_text(yaml.safe_dump({"algo": "ddpg", "sigma": 0.2, "total_timesteps": 240}))
-    code = main(["train", "--config", str(config_file), "--sigma", "0.3", "--n-envs", "1", "--learning-starts", "60",
-                 "--batch-size", "16", "--net-arch", "8", "8", "--eval-freq", "0", "--log-dir", str(tmp_path),
-                 "--no-progress-bar", "--verbose", "0"])
+    code = main(
+        [
+            "train",
+            "--config",
+            str(config_file),
+            "--sigma",
+            "0.3",
+            "--n-envs",
+            "1",
+            "--learning-starts",
+            "60",
+            "--batch-size",
+            "16",
+            "--net-arch",
+            "8",
+            "8",
+            "--eval-freq",
+            "0",
+            "--log-dir",
+            str(tmp_path),
+            "--no-progress-bar",
+            "--verbose",
+            "0",
+        ]
+    )
     assert code == 0
     (run_dir,) = tmp_path.glob("mutapp_n3d2__ddpg__*")
     used = load_train_config(run_dir / "config.yaml")

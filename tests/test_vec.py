@@ -115,10 +115,16 @@ class DropTimeLimitInfo(BaseParallelWrapper):
 
     def step(self, actions):
         observations, rewards, terminations, truncations, infos = super().step(actions)
-        return observations, rewards, terminations, truncations, {
-            agent: {key: value for key, value in info.items() if key != "TimeLimit.truncated"}
-            for agent, info in infos.items()
-        }
+        return (
+            observations,
+            rewards,
+            terminations,
+            truncations,
+            {
+                agent: {key: value for key, value in info.items() if key != "TimeLimit.truncated"}
+                for agent, info in infos.items()
+            },
+        )
 
 
 def run_to_time_limit(vec_env, max_steps: int) -> tuple[np.ndarray, list[dict]]:

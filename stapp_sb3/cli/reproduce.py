@@ -17,8 +17,12 @@ HELP = "reproduce the paper's Table 1 (sigma sweep) or its scaling study (N = 3,
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("experiment", choices=("table1", "scaling"))
-    parser.add_argument("--budget", type=int, default=60_000,
-                        help="training timesteps per run (default 60000: minutes; the full study uses 3000000)")
+    parser.add_argument(
+        "--budget",
+        type=int,
+        default=60_000,
+        help="training timesteps per run (default 60000: minutes; the full study uses 3000000)",
+    )
     parser.add_argument("--seeds", type=int, default=3, help="seeds per setting (default 3)")
     parser.add_argument("--config", metavar="FILE", help="TrainConfig YAML the runs start from (default: defaults)")
     parser.add_argument("--out", default="docs/results", help="folder of tables and PNGs (default docs/results)")

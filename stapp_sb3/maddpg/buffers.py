@@ -69,8 +69,15 @@ class JointReplayBuffer(ReplayBuffer):
         self.dones = np.zeros((steps, subs), dtype=np.float32)
         self.timeouts = np.zeros((steps, subs), dtype=np.float32)
 
-    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
-            done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
         subs, n = self.n_sub_envs, self.n_agents
         self.observations[self.pos] = obs.reshape(subs, n, *self.obs_shape)
         self.next_observations[self.pos] = next_obs.reshape(subs, n, *self.obs_shape)

@@ -169,7 +169,9 @@ class MADDPG(OffPolicyAlgorithm):
                 next_actions = self.actor_target(replay.next_observations)  # a'_j = mu'_j(o'_j), (B, N, act)
                 if self.target_policy_noise > 0:  # MATD3: target policy smoothing
                     noise = th.randn_like(next_actions) * self.target_policy_noise
-                    next_actions = (next_actions + noise.clamp(-self.target_noise_clip, self.target_noise_clip)).clamp(-1, 1)
+                    next_actions = (next_actions + noise.clamp(-self.target_noise_clip, self.target_noise_clip)).clamp(
+                        -1, 1
+                    )
                 # (n_critics, B, N) -> min over critics -> (B, N); y of eq. 3
                 next_q = self.critic_target(replay.next_observations, next_actions).min(dim=0).values
                 target_q = replay.rewards + (1 - replay.dones) * self.gamma * next_q
@@ -274,10 +276,32 @@ class MATD3(MADDPG):
         _init_setup_model: bool = True,
     ) -> None:
         super().__init__(
-            policy, env, learning_rate, critic_learning_rate, buffer_size, learning_starts, batch_size, tau, gamma,
-            train_freq, gradient_steps, action_noise, share_actor, share_critic, n_critics, policy_delay,
-            target_policy_noise, target_noise_clip, n_agents, stats_window_size, tensorboard_log, policy_kwargs,
-            verbose, seed, device, _init_setup_model,
+            policy,
+            env,
+            learning_rate,
+            critic_learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise,
+            share_actor,
+            share_critic,
+            n_critics,
+            policy_delay,
+            target_policy_noise,
+            target_noise_clip,
+            n_agents,
+            stats_window_size,
+            tensorboard_log,
+            policy_kwargs,
+            verbose,
+            seed,
+            device,
+            _init_setup_model,
         )
 
     def learn(
@@ -290,5 +314,3 @@ class MATD3(MADDPG):
         progress_bar: bool = False,
     ) -> SelfMADDPG:
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
-
-

@@ -21,8 +21,15 @@ from torch import nn
 class StackedMLP(nn.Module):
     """``n_members`` MLPs of one shape evaluated together: (n_members, batch, in) -> (n_members, batch, out)."""
 
-    def __init__(self, n_members: int, in_dim: int, hidden: list[int], out_dim: int,
-                 activation_fn: type[nn.Module], squash_output: bool) -> None:
+    def __init__(
+        self,
+        n_members: int,
+        in_dim: int,
+        hidden: list[int],
+        out_dim: int,
+        activation_fn: type[nn.Module],
+        squash_output: bool,
+    ) -> None:
         super().__init__()
         sizes = [in_dim, *hidden, out_dim]
         self.weights = nn.ParameterList()
@@ -49,8 +56,15 @@ class StackedMLP(nn.Module):
 class MultiAgentActor(nn.Module):
     """Deterministic actors mu_i(o_i): (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim) in [-1, 1]."""
 
-    def __init__(self, n_agents: int, obs_dim: int, action_dim: int, net_arch: list[int],
-                 activation_fn: type[nn.Module], shared: bool) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        action_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        shared: bool,
+    ) -> None:
         super().__init__()
         self.n_agents = n_agents
         self.shared = shared
@@ -76,8 +90,16 @@ class CentralizedCritic(nn.Module):
     Input: observations (batch, N, obs_dim), actions (batch, N, action_dim). Output: (n_critics, batch, N).
     """
 
-    def __init__(self, n_agents: int, obs_dim: int, action_dim: int, net_arch: list[int],
-                 activation_fn: type[nn.Module], shared: bool, n_critics: int) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        action_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        shared: bool,
+        n_critics: int,
+    ) -> None:
         super().__init__()
         self.n_agents = n_agents
         self.n_critics = n_critics
@@ -94,8 +116,9 @@ class CentralizedCritic(nn.Module):
             return q_values  # heads are agents: (n_critics, batch, N)
         return q_values.reshape(self.n_critics, n, batch).transpose(1, 2)  # (n_critics * N, batch, 1) -> (c, batch, N)
 
-    def q_with_own_actions(self, observations: th.Tensor, stored_actions: th.Tensor,
-                           own_actions: th.Tensor) -> th.Tensor:
+    def q_with_own_actions(
+        self, observations: th.Tensor, stored_actions: th.Tensor, own_actions: th.Tensor
+    ) -> th.Tensor:
         """First critic's Q_i(x, a_1, .., a_i = own_i, .., a_N) for every agent i at once (eq. 4): the others'
         actions stay as stored. Critic i's input differs from the stored joint input only in a_i's columns, so
         the first layer is computed once and corrected per agent: h1_i = W x_stored + b + W_{a_i} (own_i - a_i).
@@ -111,7 +134,7 @@ class CentralizedCritic(nn.Module):
         inputs = th.cat([observations.reshape(batch, -1), stored_actions.reshape(batch, -1)], dim=-1)
         base = th.baddbmm(bias, inputs.expand(weight.shape[0], -1, -1), weight)  # (M, batch, H)
         action_dim = stored_actions.shape[-1]
-        action_rows = weight[:, weight.shape[1] - n * action_dim:].reshape(weight.shape[0], n, action_dim, -1)
+        action_rows = weight[:, weight.shape[1] - n * action_dim :].reshape(weight.shape[0], n, action_dim, -1)
         change = own_actions - stored_actions  # (batch, N, action_dim)
         if self.shared:
             # Variant i for every sample: (batch, i, H) -> trunk -> (batch, i, head j) -> head i of variant i
@@ -162,8 +185,13 @@ class MADDPGPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(observation_space, action_space, optimizer_class=optimizer_class,
-                         optimizer_kwargs=optimizer_kwargs, squash_output=True)
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=True,
+        )
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"observation_space: MADDPG needs a flat Box, got {observation_space}")
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:

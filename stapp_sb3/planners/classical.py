@@ -115,9 +115,7 @@ class ClassicalPlanner:
         # Fly one step, or less on the last stretch: stop arrival_radius short of the goal.
         advance = np.clip(to_goals[assigned_uavs, assigned_targets] - self.arrival_radius, 0.0, self.step_length)
         intended = uavs.copy()
-        intended[assigned_uavs] = self._carrots(
-            graph, next_hops, assigned_uavs, goal_nodes[assigned_targets], advance
-        )
+        intended[assigned_uavs] = self._carrots(graph, next_hops, assigned_uavs, goal_nodes[assigned_targets], advance)
         intended = self._separate(intended)
         intended = push_out_of_discs(intended, threats, self.keep_out_radius)
         move = intended - uavs
@@ -141,7 +139,9 @@ class ClassicalPlanner:
         goal_rows = goal_nodes - self.n_uavs
         start = graph.nodes[uav_nodes]
         to_goal = graph.nodes[goal_nodes] - start
-        carrot = start + to_goal * np.minimum(1.0, advance / np.maximum(np.linalg.norm(to_goal, axis=1), 1e-12))[:, None]
+        carrot = (
+            start + to_goal * np.minimum(1.0, advance / np.maximum(np.linalg.norm(to_goal, axis=1), 1e-12))[:, None]
+        )
         here, left = uav_nodes, advance
         walking = next_hops[goal_rows, uav_nodes] >= 0
         for _ in range(_MAX_EDGES_PER_STEP):

@@ -1,0 +1,162 @@
+"""Training throughput on the MUTAPP VecEnv: env-steps/s of ``learn`` and gradient updates/s of ``train``.
+
+Compares, in one process with interleaved repeats (medians reported):
+- SB3's TD3 with parameter sharing (each VecEnv row is one agent's transition), the reference of issue 3;
+- our MATD3 and MADDPG (joint transitions, centralized critics, networks batched over agents);
+- a per-agent-loop MADDPG written here: the same maths with one actor and one critic module per agent and a Python
+  loop over agents in the update, the way MADDPG is usually written.
+
+Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
+vector step, 2 x 128 networks.
+
+    python benchmarks/train_throughput.py            # N = 3 and 5
+    python benchmarks/train_throughput.py --quick    # fewer steps, for a smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch as th
+from stable_baselines3 import TD3
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+from torch import nn
+from torch.nn import functional as F
+
+from stapp_sb3 import MADDPG, MATD3, make_vec_env
+
+N_ENVS, BATCH, HIDDEN = 8, 256, [128, 128]
+
+
+def mlp(in_dim: int, out_dim: int, squash: bool) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for size in HIDDEN:
+        layers += [nn.Linear(in_dim, size), nn.ReLU()]
+        in_dim = size
+    layers.append(nn.Linear(in_dim, out_dim))
+    if squash:
+        layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+class PerAgentLoopMADDPG:
+    """Reference: MADDPG (eqs. 3-4) with a module per agent and a loop over agents, on a MADDPG's replay buffer."""
+
+    def __init__(self, n_agents: int, obs_dim: int, gamma: float = 0.95, tau: float = 0.01) -> None:
+        joint = n_agents * (obs_dim + 2)
+        self.n_agents, self.gamma, self.tau = n_agents, gamma, tau
+        self.actors = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
+        self.critics = [mlp(joint, 1, False) for _ in range(n_agents)]
+        self.actor_targets = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
+        self.critic_targets = [mlp(joint, 1, False) for _ in range(n_agents)]
+        for online, target in zip(self.actors + self.critics, self.actor_targets + self.critic_targets):
+            target.load_state_dict(online.state_dict())
+        self.actor_optimizers = [th.optim.Adam(actor.parameters(), lr=1e-3) for actor in self.actors]
+        self.critic_optimizers = [th.optim.Adam(critic.parameters(), lr=1e-3) for critic in self.critics]
+
+    def update(self, replay) -> None:
+        obs, actions, next_obs = replay.observations, replay.actions, replay.next_observations
+        batch = obs.shape[0]
+        for i in range(self.n_agents):
+            with th.no_grad():
+                next_actions = th.stack([self.actor_targets[j](next_obs[:, j]) for j in range(self.n_agents)], 1)
+                next_q = self.critic_targets[i](
+                    th.cat([next_obs.reshape(batch, -1), next_actions.reshape(batch, -1)], 1)
+                )
+                target = replay.rewards[:, i : i + 1] + (1 - replay.dones) * self.gamma * next_q
+            q = self.critics[i](th.cat([obs.reshape(batch, -1), actions.reshape(batch, -1)], 1))
+            critic_loss = F.mse_loss(q, target)
+            self.critic_optimizers[i].zero_grad()
+            critic_loss.backward()
+            self.critic_optimizers[i].step()
+            own = actions.clone()
+            own[:, i] = self.actors[i](obs[:, i])
+            actor_loss = -self.critics[i](th.cat([obs.reshape(batch, -1), own.reshape(batch, -1)], 1)).mean()
+            self.actor_optimizers[i].zero_grad()
+            actor_loss.backward()
+            self.actor_optimizers[i].step()
+        with th.no_grad():
+            for online, target in zip(self.actors + self.critics, self.actor_targets + self.critic_targets):
+                for p, p_target in zip(online.parameters(), target.parameters()):
+                    p_target.mul_(1 - self.tau).add_(self.tau * p)
+
+
+def build(name: str, n_uavs: int):
+    env = make_vec_env(N_ENVS, seed=0, n_uavs=n_uavs, n_threats=2 if n_uavs == 3 else 4)
+    common = dict(
+        learning_starts=0,
+        batch_size=BATCH,
+        gamma=0.95,
+        tau=0.01,
+        train_freq=1,
+        gradient_steps=1,
+        action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)),
+        policy_kwargs={"net_arch": HIDDEN},
+        seed=0,
+        device="cpu",
+    )
+    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name]
+    model = algorithm("MlpPolicy", env, **common)
+    model.learn(env.num_envs * 300)  # fill the buffer, warm up
+    model.set_logger(configure(None, [""]))
+    return model
+
+
+def time_learn(model, vector_steps: int) -> float:
+    started = time.perf_counter()
+    model.learn(model.env.num_envs * vector_steps, reset_num_timesteps=False)
+    return vector_steps * N_ENVS / (time.perf_counter() - started)  # env-steps/s (sub-env steps)
+
+
+def time_updates(update, n_updates: int) -> float:
+    started = time.perf_counter()
+    for _ in range(n_updates):
+        update()
+    return n_updates / (time.perf_counter() - started)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--n-uavs", type=int, nargs="+", default=[3, 5])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="short measurements")
+    args = parser.parse_args()
+    vector_steps, n_updates = (60, 60) if args.quick else (400, 300)
+    print(
+        f"torch {th.__version__}, {th.get_num_threads()} threads; {N_ENVS} sub-envs, batch {BATCH}, 2x128 nets;"
+        f" {args.repeats} interleaved repeats, medians"
+    )
+    print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs per-agent loop |")
+    print("|---|---|---|---|---|---|")
+    for n_uavs in args.n_uavs:
+        models = {name: build(name, n_uavs) for name in ("td3", "matd3", "maddpg")}
+        loop = PerAgentLoopMADDPG(n_uavs, models["maddpg"].observation_space.shape[0])
+        buffer = models["maddpg"].replay_buffer
+        updates = {name: (lambda m=model: m.train(1, BATCH)) for name, model in models.items()}
+        updates["per-agent loop"] = lambda loop=loop, buffer=buffer: loop.update(buffer.sample(BATCH))
+        env_rates: dict[str, list[float]] = {name: [] for name in models}
+        update_rates: dict[str, list[float]] = {name: [] for name in updates}
+        for _ in range(args.repeats):
+            for name, model in models.items():
+                env_rates[name].append(time_learn(model, vector_steps))
+            for name, update in updates.items():
+                update_rates[name].append(time_updates(update, n_updates))
+        env_rate = {name: statistics.median(rates) for name, rates in env_rates.items()}
+        update_rate = {name: statistics.median(rates) for name, rates in update_rates.items()}
+        for name in updates:
+            steps = f"{env_rate[name]:.0f}" if name in env_rate else "-"
+            ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
+            loop_ratio = (
+                "-"
+                if name in ("td3", "per-agent loop")
+                else f"{update_rate[name] / update_rate['per-agent loop']:.1f}x"
+            )
+            print(f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio} |")
+
+
+if __name__ == "__main__":
+    main()
