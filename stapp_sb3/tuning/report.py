@@ -19,6 +19,7 @@ from stapp_sb3.training import TrainConfig
 
 # Run bookkeeping a trial sets for itself; the best config gets TrainConfig's defaults back.
 BOOKKEEPING_FIELDS = ("log_dir", "progress_bar", "verbose")
+FINAL_METRIC_COLUMNS = {"cpbaa": "CPBAA", "cpbat": "CPBAT", "mean_reward": "mean reward"}
 
 
 def load_existing_study(storage: optuna.storages.BaseStorage, study_name: str) -> optuna.Study:
@@ -36,16 +37,20 @@ def format_value(value: object) -> str:
 
 
 def trials_table(study: optuna.Study) -> str:
-    """Markdown table: number, state, value(s), duration, then one column per parameter."""
+    """Markdown table: number, state, value(s), the final evaluation's other metrics (COMPLETE trials), duration,
+    then one column per parameter."""
     trials = study.get_trials(deepcopy=False)
     param_names = sorted({name for trial in trials for name in trial.params})
     value_names = ["TCR"] if len(study.directions) == 1 else ["TCR", "CPBAA+CPBAT"]
-    header = ["number", "state", *value_names, "seconds", *param_names]
+    header = ["number", "state", *value_names, *FINAL_METRIC_COLUMNS.values(), "seconds", *param_names]
     rows = ["|" + "|".join(header) + "|", "|" + "|".join("-" for _ in header) + "|"]
     for trial in trials:
         values = list(trial.values) if trial.values is not None else [None] * len(value_names)
+        final = trial.user_attrs.get("final_metrics", {})
+        metrics = [final.get(name) for name in FINAL_METRIC_COLUMNS]
         seconds = trial.duration.total_seconds() if trial.duration is not None else None
-        cells = [trial.number, trial.state.name, *values, seconds, *(trial.params.get(name) for name in param_names)]
+        cells = [trial.number, trial.state.name, *values, *metrics, seconds,
+                 *(trial.params.get(name) for name in param_names)]
         rows.append("|" + "|".join(format_value(cell) for cell in cells) + "|")
     return "\n".join(rows)
 
