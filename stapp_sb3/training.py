@@ -178,7 +178,7 @@ def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
         seed=config.seed,
         device=config.device,
     )
-    smoothing = dict(
+    smoothing: dict[str, Any] = dict(
         policy_delay=config.policy_delay,
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip,
@@ -188,7 +188,7 @@ def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
         return algorithm("MlpPolicy", env, **common, **smoothing)
     if config.algo == "ddpg":
         return algorithm("MlpPolicy", env, **common)
-    multi_agent = dict(
+    multi_agent: dict[str, Any] = dict(
         critic_learning_rate=config.critic_learning_rate,
         share_actor=config.share_actor,
         share_critic=config.share_critic,
@@ -414,7 +414,7 @@ def train(
         model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device)
         buffer = run_dir / "checkpoints" / "replay_buffer.pkl"
         if buffer.exists() and config.save_replay_buffer:
-            model.load_replay_buffer(buffer)
+            model.load_replay_buffer(buffer)  # type: ignore[attr-defined]
         previous_log = run_dir / "progress.csv"
         if previous_log.exists():  # SB3's CSV writer truncates: keep the earlier part beside it
             previous_log.rename(run_dir / f"progress_until_{model.num_timesteps}.csv")

@@ -93,7 +93,7 @@ class SubEnvVecEnv(VecEnvWrapper):
         # Set before VecEnvWrapper.__init__, which already calls get_attr.
         self.n_envs = n_envs
         self.n_uavs = n_uavs
-        self._gym_vec_env = venv.venv  # SuperSuit's ConcatVecEnv / ProcConcatVec under its SB3 wrapper
+        self._gym_vec_env: Any = venv.venv  # type: ignore[attr-defined]  # SuperSuit's ConcatVecEnv / ProcConcatVec under its SB3 wrapper
         self._tokens: list[str] = self._gym_vec_env.env_is_wrapped(_SubEnvCall("token"))
         if len(set(self._tokens)) != n_envs:
             raise RuntimeError(f"expected {n_envs} distinct sub-envs, SuperSuit built {len(set(self._tokens))}")
@@ -121,7 +121,7 @@ class SubEnvVecEnv(VecEnvWrapper):
             self._pending_seeds = None
         observations = self.venv.reset()
         self.reset_infos = self.venv.reset_infos
-        return observations
+        return observations  # type: ignore[return-value]
 
     def step_wait(self) -> VecEnvStepReturn:
         # SuperSuit's SB3 wrapper would drop the truncation flags: take the gymnasium-style 5-tuple instead.
@@ -152,7 +152,7 @@ class SubEnvVecEnv(VecEnvWrapper):
         return [answers[row // self.n_uavs] for row in rows]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
+        return [False] * len(list(self._get_indices(indices)))
 
 
 def make_vec_env(n_envs: int = 8, num_cpus: int = 0, seed: int | None = None, **env_kwargs: Any) -> VecEnv:

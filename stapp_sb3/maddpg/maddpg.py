@@ -201,7 +201,7 @@ class MADDPG(OffPolicyAlgorithm):
             self.logger.record("train/actor_loss", np.mean(actor_losses))
         self.logger.record("train/critic_loss", np.mean(critic_losses))
 
-    def predict(
+    def predict(  # type: ignore[override]  # a dict of observations gives a dict of actions
         self,
         observation: np.ndarray | dict[str, np.ndarray],
         state: tuple[np.ndarray, ...] | None = None,

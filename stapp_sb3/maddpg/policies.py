@@ -56,6 +56,9 @@ class StackedMLP(nn.Module):
 class MultiAgentActor(nn.Module):
     """Deterministic actors mu_i(o_i): (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim) in [-1, 1]."""
 
+    agent_ids: th.Tensor
+    optimizer: th.optim.Optimizer
+
     def __init__(
         self,
         n_agents: int,
@@ -89,6 +92,8 @@ class CentralizedCritic(nn.Module):
     once for all agents. Separate: N networks with one output each.
     Input: observations (batch, N, obs_dim), actions (batch, N, action_dim). Output: (n_critics, batch, N).
     """
+
+    optimizer: th.optim.Optimizer
 
     def __init__(
         self,
@@ -214,10 +219,10 @@ class MADDPGPolicy(BasePolicy):
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.actor_target.requires_grad_(False)
         self.critic_target.requires_grad_(False)
-        self.actor.optimizer = self.optimizer_class(  # type: ignore[assignment]
+        self.actor.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
-        self.critic.optimizer = self.optimizer_class(  # type: ignore[assignment]
+        self.critic.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.critic.parameters(), lr=(critic_lr_schedule or lr_schedule)(1), **self.optimizer_kwargs
         )
         self.set_training_mode(False)
