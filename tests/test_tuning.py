@@ -221,6 +221,17 @@ def test_exception_with_finite_weights_is_not_hidden(tmp_path, monkeypatch):
     assert study.trials[0].state == TrialState.FAIL
 
 
+def test_interrupted_training_is_a_failed_trial_not_a_short_complete_one(tmp_path, monkeypatch):
+    def interrupted_train(config, run_dir=None, resume=False, extra_callbacks=None, on_evaluation=None):
+        return TrainResult(Path(run_dir), None, [{"tcr": 1.0, "cpbaa": 0.0, "cpbat": 0.0}], True)
+
+    monkeypatch.setattr(objective_module, "train", interrupted_train)
+    study = optuna.create_study(direction="maximize")
+    with pytest.raises(KeyboardInterrupt):
+        study.optimize(TrialObjective(tiny_study_config(), "s", tmp_path), n_trials=1)
+    assert study.trials[0].state == TrialState.FAIL
+
+
 def test_median_pruner_stops_a_worse_trial_at_its_second_evaluation(tmp_path, monkeypatch):
     study_config = tiny_study_config(n_evaluations=3, n_startup_trials=2, n_warmup_evaluations=1)
     study = optuna.create_study(direction="maximize", pruner=make_pruner(study_config))

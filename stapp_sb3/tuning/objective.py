@@ -95,6 +95,8 @@ class TrialObjective:
             if not divergence.weights_finite():
                 raise optuna.TrialPruned(f"diverged: {type(error).__name__} with non-finite weights") from error
             raise
+        if result.interrupted:  # Ctrl-C: train() kept a checkpoint; the trial is FAIL, not a short COMPLETE one
+            raise KeyboardInterrupt
         if divergence.diverged:
             reporter.stop_reason = "diverged: non-finite network weights"
         if reporter.stop_reason is not None:

@@ -123,7 +123,7 @@ def run_study(study_name: str, study_config: StudyConfig, n_trials: int, workers
     storage = storage_for(storage_url, study_name, log_dir, study_config)
     study = create_or_load_study(storage, study_name, study_config)
     for trial in recover_dead_trials(study, storage, study_config):
-        print(f"trial {trial.number}: its worker died; marked FAIL and enqueued again", flush=True)
+        print(f"trial {trial.number}: its worker died; marked FAIL (rerun enqueued up to max_retry times)", flush=True)
     if workers == 1:
         run_worker(study_name, storage_url, log_dir, study_config, n_trials, 0)
         return study
