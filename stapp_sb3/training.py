@@ -3,7 +3,8 @@
 A run folder ``logs/{env}__{algo}__{seed}__{time}/`` holds ``config.yaml`` (the config used), ``hyperparameters.md``
 (the table logged at start), SB3's logs (``progress.csv``, tensorboard events), ``checkpoints/`` (periodic models
 and the latest replay buffer), ``episodes/`` (MCAP files of evaluation episodes, with ``mcap_every``),
-``best_model.zip`` (best evaluation TCR), ``final_model.zip`` and ``run_info.json`` (git revision, wall time).
+``evaluations.json`` (every evaluation's metrics, timesteps and wall seconds), ``best_model.zip`` (best evaluation
+TCR), ``final_model.zip`` and ``run_info.json`` (git revision, wall time).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, save_yaml
 from stapp_sb3.envs.mutapp import raw_env
-from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
+from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios, write_json_atomic
 from stapp_sb3.vec import make_vec_env
 from stapp_sb3.version import __version__
 
@@ -240,6 +241,11 @@ class ScenarioEvalCallback(BaseCallback):
         self.best_score: tuple[float, float] | None = None
         self.history: list[dict[str, float]] = []
         self._last_eval_at = 0
+        self._started = time.monotonic()
+        self.wall_offset = 0.0
+
+    def _on_training_start(self) -> None:
+        self._started = time.monotonic()
 
     def _on_step(self) -> bool:
         if self.eval_freq and self.num_timesteps - self._last_eval_at >= self.eval_freq:
@@ -266,8 +272,12 @@ class ScenarioEvalCallback(BaseCallback):
             metrics["distance_ratio"] = summary["distance_ratio"]
         for key, value in metrics.items():
             self.logger.record(f"eval/{key}", value)
+        elapsed = self.wall_offset + time.monotonic() - self._started
+        self.logger.record("eval/wall_seconds", elapsed)
+        self.history.append({"timesteps": self.num_timesteps, "time": time.time(), "wall_seconds": elapsed, **metrics})
+        write_json_atomic(self.run_dir / "evaluations.json", self.history)
+        self.logger.record("time/total_timesteps", self.num_timesteps)
         self.logger.dump(self.num_timesteps)
-        self.history.append({"timesteps": self.num_timesteps, "time": time.time(), **metrics})
         if self.mcap_every and len(self.history) % self.mcap_every == 0:
             from stapp_sb3.recording import write_mcap
 
@@ -430,6 +440,11 @@ def train(
     evaluation = ScenarioEvalCallback(
         layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation, config.mcap_every, config.mcap_episodes
     )
+    if resume and (run_dir / "evaluations.json").exists():  # continue the history, its clock and its best model
+        evaluation.history = json.loads((run_dir / "evaluations.json").read_text())
+        evaluation.best_score = max((entry["tcr"], -(entry["cpbaa"] + entry["cpbat"])) for entry in evaluation.history)
+        evaluation.wall_offset = evaluation.history[-1]["wall_seconds"]
+        evaluation._last_eval_at = evaluation.history[-1]["timesteps"]
     checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
     callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
     if config.time_limit is not None:
