@@ -1,0 +1,88 @@
+"""TCR (and collisions) against wall time for groups of training runs, mean +- std over the runs of a group.
+
+Reads each run folder's ``evaluations.json`` (written by ``stapp train``), puts every group's runs on a common
+wall-time grid (each run's last value carried forward), prints a table and writes a PNG.
+
+    python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
+        --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def load_group(pattern: str) -> list[list[dict]]:
+    runs = [json.loads(Path(path).read_text()) for path in sorted(glob.glob(f"{pattern}/evaluations.json"))]
+    if not runs:
+        raise SystemExit(f"no evaluations.json under {pattern!r}")
+    return runs
+
+
+def on_grid(run: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
+    """The metric at each grid time: the latest evaluation before it (NaN before the first)."""
+    times = np.array([entry["wall_seconds"] for entry in run])
+    values = np.array([entry[key] for entry in run])
+    index = np.searchsorted(times, grid, side="right") - 1
+    return np.where(index >= 0, values[np.clip(index, 0, None)], np.nan)
+
+
+def summary_row(label: str, runs: list[list[dict]], window: float) -> str:
+    """Final TCR, the mean TCR over the last ``window`` of wall time (steadiness), and final collision rates."""
+    finals = [run[-1] for run in runs]
+    late = [np.mean([e["tcr"] for e in run if e["wall_seconds"] >= run[-1]["wall_seconds"] - window]) for run in runs]
+    cells = [
+        f"{np.mean([f['tcr'] for f in finals]):.3f} ± {np.std([f['tcr'] for f in finals]):.3f}",
+        f"{np.mean(late):.3f} ± {np.std(late):.3f}",
+        f"{np.mean([max(e['tcr'] for e in run) for run in runs]):.3f}",
+        f"{100 * np.mean([f['cpbaa'] for f in finals]):.3f}%",
+        f"{100 * np.mean([f['cpbat'] for f in finals]):.3f}%",
+        f"{np.mean([f['wall_seconds'] for f in finals]):.0f}",
+    ]
+    return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--group", action="append", required=True, metavar="LABEL=GLOB", help="runs of one curve")
+    parser.add_argument("--out", type=Path, required=True, help="PNG to write")
+    parser.add_argument("--window", type=float, default=300.0, help="seconds of the late-training average")
+    args = parser.parse_args()
+    groups = {label: load_group(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    end = max(run[-1]["wall_seconds"] for runs in groups.values() for run in runs)
+    grid = np.linspace(0, end, 200)
+    figure, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for label, runs in groups.items():
+        for axis, key in zip(axes, ("tcr", "cpbaa", "cpbat")):
+            values = np.array([on_grid(run, key, grid) for run in runs])
+            mean, std = np.nanmean(values, axis=0), np.nanstd(values, axis=0)
+            axis.plot(grid / 60, mean, label=f"{label} (n={len(runs)})")
+            axis.fill_between(grid / 60, mean - std, mean + std, alpha=0.2)
+            axis.set_title(key.upper())
+            axis.set_xlabel("wall time (min)")
+    axes[0].set_ylim(0, 1)
+    axes[0].legend()
+    figure.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(args.out, dpi=100)
+    print(f"| group | runs | final TCR | TCR over the last {args.window:.0f} s | best TCR | final CPBAA | final CPBAT |"
+          " wall s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, runs in groups.items():
+        print(summary_row(label, runs, args.window))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
