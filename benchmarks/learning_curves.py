@@ -1,7 +1,7 @@
 """TCR (and collisions) against wall time for groups of training runs, mean +- std over the runs of a group.
 
-Reads each run folder's ``evaluations.json`` (written by ``stapp train``), puts every group's runs on a common
-wall-time grid (each run's last value carried forward), prints a table and writes a PNG.
+Reads each run folder's ``evaluations.json`` (written by ``stapp train``; GLOB matches run folders), puts every
+group's runs on a common wall-time grid (each run's last value carried forward), prints a table and writes a PNG.
 
     python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
         --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png
@@ -10,6 +10,7 @@ wall-time grid (each run's last value carried forward), prints a table and write
 from __future__ import annotations
 
 import argparse
+import csv
 import glob
 import json
 from pathlib import Path
@@ -18,10 +19,29 @@ import numpy as np
 
 
 def load_group(pattern: str) -> list[list[dict]]:
-    runs = [json.loads(Path(path).read_text()) for path in sorted(glob.glob(f"{pattern}/evaluations.json"))]
+    runs = [evaluations(Path(path)) for path in sorted(glob.glob(pattern)) if (Path(path) / "config.yaml").exists()]
     if not runs:
-        raise SystemExit(f"no evaluations.json under {pattern!r}")
+        raise SystemExit(f"no run folders match {pattern!r}")
     return runs
+
+
+def evaluations(run_dir: Path) -> list[dict]:
+    """``evaluations.json``; for run folders older than it, the ``eval/*`` rows of ``progress.csv``, timed by the
+    next row SB3 dumped (``time/time_elapsed``)."""
+    if (run_dir / "evaluations.json").exists():
+        return json.loads((run_dir / "evaluations.json").read_text())
+    with open(run_dir / "progress.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    history = []
+    for index, row in enumerate(rows):
+        if not row.get("eval/tcr"):
+            continue
+        timed = [r for r in rows[index:] if r.get("time/time_elapsed")] or [
+            r for r in rows[:index] if r.get("time/time_elapsed")
+        ][-1:]
+        history.append({"wall_seconds": float(timed[0]["time/time_elapsed"]),
+                        **{key: float(row[f"eval/{key}"]) for key in ("tcr", "cpbaa", "cpbat")}})
+    return history
 
 
 def on_grid(run: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
