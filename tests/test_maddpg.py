@@ -137,6 +137,14 @@ def test_rows_regroup_into_joint_transitions(num_cpus):
     env.close()
 
 
+def test_buffer_size_counts_rows_as_sb3_does():
+    env = small_env(n_envs=2)  # 6 rows
+    maddpg = MADDPG("MlpPolicy", env, buffer_size=600)
+    td3 = TD3("MlpPolicy", env, buffer_size=600)
+    assert maddpg.replay_buffer.buffer_size == td3.replay_buffer.buffer_size == 100  # vector steps
+    assert maddpg.replay_buffer.observations.shape[:3] == (100, 2, 3)
+
+
 def test_predict_on_a_pettingzoo_observation_dict():
     model = MATD3("MlpPolicy", small_env(), **SMALL)
     env = mutapp_v0.parallel_env()

@@ -57,6 +57,7 @@ class JointReplayBuffer(ReplayBuffer):
             raise ValueError(f"n_envs: {n_envs} VecEnv rows is not a multiple of n_agents={n_agents}")
         # BaseBuffer's bookkeeping only: ReplayBuffer.__init__ would allocate per-row arrays this class replaces.
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.buffer_size = max(buffer_size // n_envs, 1)  # vector steps kept, as ReplayBuffer.__init__ counts
         self.optimize_memory_usage = False
         self.n_agents = n_agents
         self.n_sub_envs = n_envs // n_agents
