@@ -64,7 +64,7 @@ class JointReplayBuffer(ReplayBuffer):
         self.handle_timeout_termination = handle_timeout_termination
         steps, subs = self.buffer_size, self.n_sub_envs
         self.observations = np.zeros((steps, subs, n_agents, *self.obs_shape), dtype=observation_space.dtype)
-        self.next_observations = np.zeros_like(self.observations)
+        self.next_observations = np.zeros(self.observations.shape, dtype=self.observations.dtype)
         self.actions = np.zeros((steps, subs, n_agents, self.action_dim), dtype=action_space.dtype)
         self.rewards = np.zeros((steps, subs, n_agents), dtype=np.float32)
         self.dones = np.zeros((steps, subs), dtype=np.float32)
