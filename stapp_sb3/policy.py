@@ -22,6 +22,7 @@ ALGORITHM_BY_POLICY_MODULE = {
     "stable_baselines3.td3.policies": "stable_baselines3:TD3",
     "stapp_sb3.maddpg.policies": "stapp_sb3.maddpg:MADDPG",
 }
+SHIELD_SUFFIX = "+shield"
 ALGORITHM_BY_PREFIX = {
     "td3": "stable_baselines3:TD3",
     "ddpg": "stable_baselines3:DDPG",
@@ -99,7 +100,11 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
     """Resolve a policy SPEC: ``random``, ``classical``, a shipped name, ``ALGO:PATH`` or a model PATH.
 
     :param env: the MUTAPP env (``raw_env``) the policy will fly; the classical planner takes its geometry
+    A ``+shield`` suffix (``maddpg-n3d2+shield``) wraps the policy in ``stapp_sb3.safety.SafetyFilter``.
     """
+    if spec.endswith(SHIELD_SUFFIX):
+        inner = load_policy(spec[: -len(SHIELD_SUFFIX)], env, seed, device)
+        return _import("stapp_sb3.safety:SafetyFilter").for_env(inner, env)
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "classical":
