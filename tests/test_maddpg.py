@@ -156,6 +156,19 @@ def test_predict_on_a_pettingzoo_observation_dict():
     env.step(actions)
 
 
+@pytest.mark.parametrize("share_actor", [True, False])
+def test_numpy_predict_equals_the_torch_actor(share_actor):
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    env = small_env()
+    model = MATD3("MlpPolicy", env, share_actor=share_actor, **SMALL)
+    observations = env.reset()
+    for _ in range(2):  # before and after the weights change in place
+        torch_actions = BaseAlgorithm.predict(model, observations, deterministic=True)[0]
+        np.testing.assert_allclose(model.predict(observations)[0], torch_actions, atol=1e-6)
+        model.learn(200)
+
+
 def test_rows_must_be_a_multiple_of_the_agents():
     model = MADDPG("MlpPolicy", small_env(), **SMALL)
     with pytest.raises(ValueError, match="multiple of n_agents"):

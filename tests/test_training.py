@@ -61,8 +61,9 @@ def test_same_seed_same_run(tmp_path):
     first = train(tiny_config(tmp_path / "a", algo="matd3"))
     second = train(tiny_config(tmp_path / "b", algo="matd3"))
     third = train(tiny_config(tmp_path / "c", algo="matd3", seed=1))
-    strip = [{k: v for k, v in entry.items() if k != "time"} for entry in first.eval_history]
-    assert strip == [{k: v for k, v in entry.items() if k != "time"} for entry in second.eval_history]
+    clocks = ("time", "wall_seconds")
+    strip = [{k: v for k, v in entry.items() if k not in clocks} for entry in first.eval_history]
+    assert strip == [{k: v for k, v in entry.items() if k not in clocks} for entry in second.eval_history]
     observations = make_vec_env(2, seed=3).reset()
     first_actions = first.model.predict(observations, deterministic=True)[0]
     np.testing.assert_array_equal(first_actions, second.model.predict(observations, deterministic=True)[0])

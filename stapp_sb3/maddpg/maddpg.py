@@ -209,12 +209,16 @@ class MADDPG(OffPolicyAlgorithm):
         deterministic: bool = False,
     ) -> tuple[np.ndarray | dict[str, np.ndarray], tuple[np.ndarray, ...] | None]:
         """Actions for VecEnv rows (``n_envs * n_agents``, obs_dim), or for a PettingZoo observation dict
-        (agent name -> observation, in agent order), which gives a dict of actions back."""
+        (agent name -> observation, in agent order), which gives a dict of actions back. The actors are
+        deterministic: ``deterministic`` changes nothing (exploration noise is added by ``learn``)."""
         if isinstance(observation, dict):
             agents = list(observation)
             rows = np.stack([observation[agent] for agent in agents])
-            actions, state = super().predict(rows, state, episode_start, deterministic)
-            return dict(zip(agents, actions)), state
+            actions, state = self.predict(rows, state, episode_start, deterministic)
+            return dict(zip(agents, actions)), state  # type: ignore[arg-type]
+        fast = self.policy.predict_rows(np.asarray(observation))
+        if fast is not None:
+            return fast, state
         return super().predict(observation, state, episode_start, deterministic)
 
     def learn(

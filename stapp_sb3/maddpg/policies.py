@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
@@ -53,6 +54,9 @@ class StackedMLP(nn.Module):
         return th.tanh(hidden) if self.squash_output else hidden
 
 
+_NUMPY_ACTIVATIONS = {nn.ReLU: lambda x: np.maximum(x, 0.0, out=x), nn.Tanh: lambda x: np.tanh(x, out=x)}
+
+
 class MultiAgentActor(nn.Module):
     """Deterministic actors mu_i(o_i): (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim) in [-1, 1]."""
 
@@ -74,6 +78,7 @@ class MultiAgentActor(nn.Module):
         in_dim = obs_dim + (n_agents if shared else 0)
         self.net = StackedMLP(1 if shared else n_agents, in_dim, net_arch, action_dim, activation_fn, True)
         self.register_buffer("agent_ids", th.eye(n_agents), persistent=False)
+        self._numpy_views: tuple[int, list[tuple[np.ndarray, np.ndarray]]] | None = None
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         batch = observations.shape[0]
@@ -82,6 +87,40 @@ class MultiAgentActor(nn.Module):
             inputs = th.cat([observations, ids], dim=-1).reshape(1, batch * self.n_agents, -1)
             return self.net(inputs).reshape(batch, self.n_agents, -1)
         return self.net(observations.transpose(0, 1)).transpose(0, 1)  # (agents, batch, .) per member
+
+    def forward_numpy(self, observations: np.ndarray) -> np.ndarray | None:
+        """``forward`` in numpy on the parameters' own memory (CPU only; None where it does not apply).
+
+        Deciding for a handful of UAVs is a few tiny matmuls, where torch's per-operation overhead dominates;
+        this path is what ``predict`` uses on the CPU. (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim).
+        """
+        activation = _NUMPY_ACTIVATIONS.get(type(self.net.activation))
+        first_weight = self.net.weights[0]
+        if activation is None or first_weight.device.type != "cpu":
+            return None
+        if self._numpy_views is None or self._numpy_views[0] != first_weight.data_ptr():
+            # Views share the parameters' storage: in-place updates (optimizers, polyak, load) show through.
+            views = [(w.detach().numpy(), b.detach().numpy()) for w, b in zip(self.net.weights, self.net.biases)]
+            self._numpy_views = (first_weight.data_ptr(), views)
+        views = self._numpy_views[1]
+        batch, obs_dim = observations.shape[0], observations.shape[-1]
+        if self.shared:
+            # The one-hot input adds row i of the first layer's index block: (batch * n, obs) @ W[:obs] + b_i
+            weight, bias = views[0]
+            agent_bias = weight[0, obs_dim:] + bias[0]  # (n_agents, hidden)
+            hidden = (observations @ weight[0, :obs_dim] + agent_bias).reshape(1, batch * self.n_agents, -1)
+        else:
+            weight, bias = views[0]
+            hidden = np.matmul(observations.transpose(1, 0, 2), weight) + bias  # (agents, batch, hidden)
+        last = len(views) - 1
+        activation(hidden)
+        for layer in range(1, last + 1):
+            weight, bias = views[layer]
+            hidden = np.matmul(hidden, weight) + bias
+            hidden = activation(hidden) if layer < last else np.tanh(hidden, out=hidden)
+        if self.shared:
+            return hidden.reshape(batch, self.n_agents, -1)
+        return hidden.transpose(1, 0, 2)
 
 
 class CentralizedCritic(nn.Module):
@@ -252,6 +291,15 @@ class MADDPGPolicy(BasePolicy):
             raise ValueError(f"observation: {rows} rows is not a multiple of n_agents={self.n_agents}")
         joint = observation.reshape(rows // self.n_agents, self.n_agents, -1)  # type: ignore[union-attr]
         return self.actor(joint).reshape(rows, -1)
+
+    def predict_rows(self, observations: np.ndarray) -> np.ndarray | None:
+        """Actions for VecEnv rows (rows, obs_dim) through the numpy actor; None where that path does not apply."""
+        rows = observations.shape[0]
+        if observations.ndim != 2 or rows % self.n_agents:
+            raise ValueError(f"observation: {rows} rows is not a multiple of n_agents={self.n_agents}")
+        joint = np.ascontiguousarray(observations, dtype=np.float32).reshape(rows // self.n_agents, self.n_agents, -1)
+        actions = self.actor.forward_numpy(joint)
+        return None if actions is None else actions.reshape(rows, -1)
 
     def set_training_mode(self, mode: bool) -> None:
         self.actor.train(mode)
