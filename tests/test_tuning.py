@@ -383,8 +383,8 @@ def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path, backend):
         worker.wait()
     killed = optuna.load_study(study_name="killed", storage=storage).trials[0]
     assert killed.state == TrialState.RUNNING
-    if backend == "sqlite":
-        time.sleep(2.5)
+    if backend == "sqlite":  # grace 2 s after the last heartbeat (<= 1 s before the kill); SQLite's now() has 1 s steps
+        time.sleep(4.5)
 
     study = run_study("killed", load_study_config(config_path), n_trials=2, storage_url=storage_url,
                       log_dir=str(tmp_path))
