@@ -208,6 +208,7 @@ def test_exception_with_nan_weights_makes_a_pruned_trial(tmp_path, monkeypatch):
     study = optuna.create_study(direction="maximize")
     study.optimize(TrialObjective(tiny_study_config(), "s", tmp_path), n_trials=1)
     assert study.trials[0].state == TrialState.PRUNED
+    assert study.trials[0].user_attrs["stop_reason"] == "diverged: ValueError with non-finite weights"
 
 
 def test_exception_with_finite_weights_is_not_hidden(tmp_path, monkeypatch):

@@ -92,9 +92,11 @@ class TrialObjective:
         try:
             result = train(config, run_dir=run_dir, extra_callbacks=[divergence], on_evaluation=reporter)
         except Exception as error:
-            if not divergence.weights_finite():
-                raise optuna.TrialPruned(f"diverged: {type(error).__name__} with non-finite weights") from error
-            raise
+            if divergence.weights_finite():
+                raise
+            reason = f"diverged: {type(error).__name__} with non-finite weights"
+            trial.set_user_attr("stop_reason", reason)
+            raise optuna.TrialPruned(reason) from error
         if result.interrupted:  # Ctrl-C: train() kept a checkpoint; the trial is FAIL, not a short COMPLETE one
             raise KeyboardInterrupt
         if divergence.diverged:
