@@ -269,6 +269,9 @@ def write_json_atomic(path: str | os.PathLike[str], document: Any) -> None:
     try:
         with os.fdopen(handle, "w", encoding="utf-8") as stream:
             stream.write(text + "\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600: give the file the usual permissions
         os.replace(temporary, target)
     except BaseException:
         os.unlink(temporary)
