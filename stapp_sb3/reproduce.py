@@ -121,26 +121,30 @@ def reproduce_table1(
         f"| classical planner | {100 * classical['cpbaa']:.2f}% | {100 * classical['cpbat']:.2f}% |"
         f" {100 * classical['tcr']:.2f}% | | | |"
     )
-    markdown = "\n".join(lines) + "\n\n![table1](table1.png)\n"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "table1.md").write_text(markdown, encoding="utf-8")
-    (out_dir / "table1.json").write_text(
-        json.dumps(
-            {"budget": budget, "results": {str(k): v for k, v in results.items()}, "classical": classical},
-            indent=1,
-            default=float,
-        )
-    )
+    document = {"budget": budget, "results": {str(k): v for k, v in results.items()}, "classical": classical}
+    _write_outputs(out_dir, "table1", lines, document)
     _plot_table1(out_dir / "table1.png", results, classical)
-    return markdown
+    return (out_dir / "table1.md").read_text(encoding="utf-8")
 
 
-def _plot_table1(path: Path, results: dict[float, list[dict]], classical: dict[str, Any]) -> None:
+def _write_outputs(out_dir: Path, name: str, lines: list[str], document: dict[str, Any]) -> None:
+    """``name.md`` (the table, then the PNG drawn next) and ``name.json`` (every run's evaluations)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / f"{name}.md").write_text("\n".join(lines) + f"\n\n![{name}]({name}.png)\n", encoding="utf-8")
+    (out_dir / f"{name}.json").write_text(json.dumps(document, indent=1, default=float), encoding="utf-8")
+
+
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _plot_table1(path: Path, results: dict[float, list[dict]], classical: dict[str, Any]) -> None:
+    plt = _pyplot()
     sigmas = list(results)
     figure, axes = plt.subplots(1, 3, figsize=(12, 3.5))
     for axis, key, label in zip(axes, ("tcr", "cpbaa", "cpbat"), ("TCR", "CPBAA", "CPBAT")):
@@ -200,14 +204,9 @@ def reproduce_scaling(
             f" {_percent([f['cpbaa'] for f in finals])} | {_percent([f['cpbat'] for f in finals])} |"
             f" {np.mean(convergence):.0f} ± {np.std(convergence):.0f} | {100 * classical['tcr']:.1f}% |"
         )
-    markdown = "\n".join(lines) + "\n\n![scaling](scaling.png)\n"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "scaling.md").write_text(markdown, encoding="utf-8")
-    (out_dir / "scaling.json").write_text(
-        json.dumps({"budget": budget, "results": {str(k): v for k, v in results.items()}}, indent=1, default=float)
-    )
+    _write_outputs(out_dir, "scaling", lines, {"budget": budget, "results": {str(k): v for k, v in results.items()}})
     _plot_scaling(out_dir / "scaling.png", results)
-    return markdown
+    return (out_dir / "scaling.md").read_text(encoding="utf-8")
 
 
 def _time_to_convergence(run: dict) -> float:
@@ -217,11 +216,7 @@ def _time_to_convergence(run: dict) -> float:
 
 
 def _plot_scaling(path: Path, results: dict[int, list[dict]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     figure, axes = plt.subplots(1, 5, figsize=(18, 3.5))
     for n, runs in results.items():
         steps = [entry["timesteps"] for entry in runs[0]["history"]]

@@ -444,7 +444,7 @@ def train(
         evaluation.history = json.loads((run_dir / "evaluations.json").read_text())
         evaluation.best_score = max((entry["tcr"], -(entry["cpbaa"] + entry["cpbat"])) for entry in evaluation.history)
         evaluation.wall_offset = evaluation.history[-1]["wall_seconds"]
-        evaluation._last_eval_at = evaluation.history[-1]["timesteps"]
+        evaluation._last_eval_at = int(evaluation.history[-1]["timesteps"])
     checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
     callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
     if config.time_limit is not None:
