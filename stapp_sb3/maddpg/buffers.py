@@ -103,10 +103,13 @@ class JointReplayBuffer(ReplayBuffer):
 
     def _get_samples(self, steps: np.ndarray, subs: np.ndarray) -> JointReplayBufferSamples:  # type: ignore[override]
         dones = self.dones[steps, subs] * (1 - self.timeouts[steps, subs])
+        # Fancy indexing already made fresh arrays: hand their memory to torch instead of copying it again.
         return JointReplayBufferSamples(
-            observations=self.to_torch(self.observations[steps, subs]),
-            actions=self.to_torch(self.actions[steps, subs]),
-            next_observations=self.to_torch(self.next_observations[steps, subs]),
-            dones=self.to_torch(dones[:, None]),
-            rewards=self.to_torch(self.rewards[steps, subs]),
+            *(th.from_numpy(array).to(self.device) for array in (
+                self.observations[steps, subs],
+                self.actions[steps, subs],
+                self.next_observations[steps, subs],
+                dones[:, None],
+                self.rewards[steps, subs],
+            ))
         )

@@ -60,7 +60,6 @@ _NUMPY_ACTIVATIONS = {nn.ReLU: lambda x: np.maximum(x, 0.0, out=x), nn.Tanh: lam
 class MultiAgentActor(nn.Module):
     """Deterministic actors mu_i(o_i): (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim) in [-1, 1]."""
 
-    agent_ids: th.Tensor
     optimizer: th.optim.Optimizer
 
     def __init__(
@@ -77,15 +76,16 @@ class MultiAgentActor(nn.Module):
         self.shared = shared
         in_dim = obs_dim + (n_agents if shared else 0)
         self.net = StackedMLP(1 if shared else n_agents, in_dim, net_arch, action_dim, activation_fn, True)
-        self.register_buffer("agent_ids", th.eye(n_agents), persistent=False)
         self._numpy_views: tuple[int, list[tuple[np.ndarray, np.ndarray]]] | None = None
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
-        batch = observations.shape[0]
+        batch, obs_dim = observations.shape[0], observations.shape[-1]
         if self.shared:
-            ids = self.agent_ids.expand(batch, -1, -1)
-            inputs = th.cat([observations, ids], dim=-1).reshape(1, batch * self.n_agents, -1)
-            return self.net(inputs).reshape(batch, self.n_agents, -1)
+            # The one-hot input adds row i of the first layer's index block: o_i @ W[:obs] + (W[obs:][i] + b).
+            weight, bias = self.net.weights[0][0], self.net.biases[0][0]
+            hidden = th.matmul(observations, weight[:obs_dim]) + (weight[obs_dim:] + bias)  # (batch, n_agents, H)
+            hidden = self.net.activation(hidden.reshape(1, batch * self.n_agents, -1))
+            return self.net(hidden, start=1).reshape(batch, self.n_agents, -1)
         return self.net(observations.transpose(0, 1)).transpose(0, 1)  # (agents, batch, .) per member
 
     def forward_numpy(self, observations: np.ndarray) -> np.ndarray | None:
