@@ -247,6 +247,13 @@ class ScenarioEvalCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self._started = time.monotonic()
 
+    def continue_from(self, history: list[dict[str, float]]) -> None:
+        """Resume a run's evaluations: its history, its clock and the score of its best model."""
+        self.history = list(history)
+        self.best_score = max((entry["tcr"], -(entry["cpbaa"] + entry["cpbat"])) for entry in history)
+        self.wall_offset = history[-1]["wall_seconds"]
+        self._last_eval_at = int(history[-1]["timesteps"])
+
     def _on_step(self) -> bool:
         if self.eval_freq and self.num_timesteps - self._last_eval_at >= self.eval_freq:
             self._last_eval_at = self.num_timesteps
@@ -428,6 +435,7 @@ def train(
         previous_log = run_dir / "progress.csv"
         if previous_log.exists():  # SB3's CSV writer truncates: keep the earlier part beside it
             previous_log.rename(run_dir / f"progress_until_{model.num_timesteps}.csv")
+        save_yaml(run_dir / "config.yaml", config)  # with the overrides the resumed part runs under
     else:
         model = build_model(config, env)
         save_yaml(run_dir / "config.yaml", config)
@@ -440,11 +448,8 @@ def train(
     evaluation = ScenarioEvalCallback(
         layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation, config.mcap_every, config.mcap_episodes
     )
-    if resume and (run_dir / "evaluations.json").exists():  # continue the history, its clock and its best model
-        evaluation.history = json.loads((run_dir / "evaluations.json").read_text())
-        evaluation.best_score = max((entry["tcr"], -(entry["cpbaa"] + entry["cpbat"])) for entry in evaluation.history)
-        evaluation.wall_offset = evaluation.history[-1]["wall_seconds"]
-        evaluation._last_eval_at = int(evaluation.history[-1]["timesteps"])
+    if resume and (run_dir / "evaluations.json").exists():
+        evaluation.continue_from(json.loads((run_dir / "evaluations.json").read_text()))
     checkpoints = CheckpointEveryCallback(run_dir / "checkpoints", config.checkpoint_freq, config.save_replay_buffer)
     callbacks: list[BaseCallback] = [evaluation, checkpoints, *(extra_callbacks or [])]
     if config.time_limit is not None:
@@ -452,7 +457,11 @@ def train(
     remaining = max(config.total_timesteps - model.num_timesteps, 0) if resume else config.total_timesteps
     interrupted = False
     started = time.monotonic()
-    _write_run_info(run_dir, {"git_revision": git_revision(), "stapp_sb3": __version__})
+    if resume:
+        earlier = json.loads((run_dir / "run_info.json").read_text()) if (run_dir / "run_info.json").exists() else {}
+        _write_run_info(run_dir, {"resumed_at_revisions": [*earlier.get("resumed_at_revisions", []), git_revision()]})
+    else:
+        _write_run_info(run_dir, {"git_revision": git_revision(), "stapp_sb3": __version__})
     try:
         model.learn(
             remaining,

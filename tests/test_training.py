@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import yaml
@@ -78,6 +80,9 @@ def test_resume_continues_the_step_counter(tmp_path):
     assert code == 0
     assert latest_checkpoint(first.run_dir).name == "model_600_steps.zip"
     assert (first.run_dir / "progress_until_300.csv").is_file()
+    assert load_train_config(first.run_dir / "config.yaml").total_timesteps == 600
+    info = json.loads((first.run_dir / "run_info.json").read_text())
+    assert info["timesteps"] == 600 and len(info["resumed_at_revisions"]) == 1 and "git_revision" in info
 
 
 def test_interrupt_saves_a_checkpoint(tmp_path):
