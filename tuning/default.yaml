@@ -1,7 +1,7 @@
 # The study stapp tune runs without --study-config (equal to StudyConfig() in stapp_sb3/tuning/study_config.py).
 algo: matd3              # td3 | ddpg | maddpg | matd3
 objective: tcr           # tcr: maximize TCR | multi: maximize TCR, minimize CPBAA + CPBAT (Pareto front)
-budget: 150000           # training timesteps (VecEnv rows) of one trial
+budget: 1500000          # training timesteps (VecEnv rows) of one trial: ~10 min of MATD3 at N=3 on one core
 n_evaluations: 4         # eval_freq = budget // n_evaluations; the last evaluation's TCR is the trial's value
 search: null             # dimensions to sample; null: the algorithm's whole space (stapp_sb3/tuning/search_spaces.py)
 sampler: auto            # auto (TPE for tcr, NSGA-II for multi) | tpe | random | nsga2

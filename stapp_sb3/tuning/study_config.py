@@ -38,7 +38,7 @@ class StudyConfig:
     algo: str = option("matd3", "algorithm whose parameters are tuned", ALGORITHMS)
     objective: str = option("tcr", "maximize TCR (tcr), or TCR and -(CPBAA + CPBAT) on a Pareto front (multi)",
                             OBJECTIVES)
-    budget: int = option(150_000, "training timesteps of one trial")
+    budget: int = option(1_500_000, "training timesteps of one trial")
     n_evaluations: int = option(4, "evaluations per trial (eval_freq = budget // n_evaluations); the last is the value")
     search: list[str] | None = option(None, "dimensions to sample (None: the algorithm's whole search space)")
     sampler: str = option("auto", "auto: TPE for tcr, NSGA-II for multi", ("auto", "tpe", "random", "nsga2"))
