@@ -51,6 +51,12 @@ def test_tiny_run_writes_the_run_folder(tmp_path, algo):
     assert load_train_config(run_dir / "config.yaml") == tiny_config(tmp_path, algo=algo)
 
 
+def test_default_logging_writes_tensorboard_events(tmp_path, capsys):
+    result = train(tiny_config(tmp_path, verbose=1, eval_freq=0))  # stdout, csv and tensorboard, as by default
+    assert list(result.run_dir.glob("events.out.tfevents.*"))
+    assert "|param|value|" in capsys.readouterr().out  # the hyperparameter table, logged at start
+
+
 def test_evaluation_episodes_recorded_to_mcap(tmp_path):
     from stapp_sb3.recording import read_mcap
 
