@@ -176,3 +176,16 @@ def test_replay_buffer_stores_time_limits_as_timeouts():
     assert not buffer.dones[:4].any() and not buffer.timeouts[:4].any()
     samples = buffer._get_samples(np.array([4]))
     assert samples.dones.sum() == 0  # what TD3 bootstraps from: not a terminal
+
+
+@pytest.mark.expensive
+def test_matd3_trains_to_quality_in_25_minutes(tmp_path):
+    """The default MATD3 at n3d2 reaches TCR >= 0.9 on the generated evaluation set within 25 minutes of wall time
+    (docs/results/learning_n3d2.md: best evaluations 0.92-1.0 within 20 minutes, 2 of 3 seeds on shared cores)."""
+    config = config_from_dict(
+        TrainConfig,
+        {"time_limit": 1500.0, "total_timesteps": 50_000_000, "eval_freq": 96_000, "log_dir": str(tmp_path),
+         "progress_bar": False, "verbose": 0},
+    )
+    result = train(config)
+    assert max(entry["tcr"] for entry in result.eval_history) >= 0.9
