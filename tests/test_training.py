@@ -184,8 +184,14 @@ def test_matd3_trains_to_quality_in_25_minutes(tmp_path):
     (docs/results/learning_n3d2.md: best evaluations 0.92-1.0 within 20 minutes, 2 of 3 seeds on shared cores)."""
     config = config_from_dict(
         TrainConfig,
-        {"time_limit": 1500.0, "total_timesteps": 50_000_000, "eval_freq": 96_000, "log_dir": str(tmp_path),
-         "progress_bar": False, "verbose": 0},
+        {
+            "time_limit": 1500.0,
+            "total_timesteps": 50_000_000,
+            "eval_freq": 96_000,
+            "log_dir": str(tmp_path),
+            "progress_bar": False,
+            "verbose": 0,
+        },
     )
     result = train(config)
     assert max(entry["tcr"] for entry in result.eval_history) >= 0.9
