@@ -111,7 +111,7 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
         return _import("stapp_sb3.planners:ClassicalPlanner").for_env(env)
     shipped = shipped_policies()
     if spec in shipped:
-        return ModelPolicy(algorithm_of(shipped[spec]).load(shipped[spec], device=device), spec)
+        return _checked(ModelPolicy(algorithm_of(shipped[spec]).load(shipped[spec], device=device), spec), env)
     prefix, _, rest = spec.partition(":")
     if rest and prefix in ALGORITHM_BY_PREFIX:
         algorithm, path = _import(ALGORITHM_BY_PREFIX[prefix]), rest
@@ -123,4 +123,19 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
         algorithm = algorithm_of(path)
     if not Path(path).is_file():
         raise ValueError(f"--policy {spec!r}: no such model file {path!r}")
-    return ModelPolicy(algorithm.load(path, device=device), spec)
+    return _checked(ModelPolicy(algorithm.load(path, device=device), spec), env)
+
+
+def _checked(policy: ModelPolicy, env: Any) -> ModelPolicy:
+    """Refuse a model trained for another world than ``env``'s (its observation size or its number of UAVs)."""
+    model_shape = policy.model.observation_space.shape
+    env_shape = env.observation_space(env.possible_agents[0]).shape
+    model_uavs = getattr(policy.model, "n_agents", None)
+    if model_shape != env_shape or (model_uavs is not None and model_uavs != env.n_uavs):
+        trained = f"{model_uavs} UAVs, " if model_uavs is not None else ""
+        raise ValueError(
+            f"--policy {policy.name!r}: trained for {trained}observations of size {model_shape[0]}, but this env has "
+            f"{env.n_uavs} UAVs, {env.n_targets} targets and {env.n_threats} threats (observations of size "
+            f"{env_shape[0]})"
+        )
+    return policy

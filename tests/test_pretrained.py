@@ -30,3 +30,8 @@ def test_shipped_policy_quality(shared_dir, name):
     policy = load_policy(name, raw_env(**env_config))
     result = evaluate(policy, scenarios, env_config)
     assert result.summary["tcr"] >= minimum_tcr
+
+
+def test_a_model_for_another_world_is_refused():
+    with pytest.raises(ValueError, match="trained for 3 UAVs, observations of size 18, but this env has 5 UAVs"):
+        load_policy("maddpg-n3d2", raw_env(n_uavs=5, n_threats=4))
