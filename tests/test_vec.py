@@ -29,9 +29,9 @@ def test_rows_are_sub_env_major():
     assert vec_env.num_envs == 12 and observations.shape == (12, 4 + 8 + 6 + 2)
     positions = vec_env.get_attr("uav_positions")
     for row in range(12):
-        sub_env, uav = divmod(row, 4)
+        _, uav = divmod(row, 4)
         np.testing.assert_allclose(observations[row, 2:4], positions[row][uav], atol=1e-6)
-        assert positions[row] is not None and np.allclose(positions[row], positions[sub_env * 4])
+    assert not np.allclose(positions[0], positions[4]) and not np.allclose(positions[4], positions[8])
     vec_env.close()
 
 
