@@ -183,6 +183,63 @@ def test_target_colour_shows_the_covering_uav(tmp_path: Path, env: raw_env, reco
     assert colours["target_1"].r == colours["target_1"].g == colours["target_1"].b  # uncovered: grey
 
 
+def _sdk_scene_update(style, index: int, record, step: int):
+    """Frame ``step`` built as one foxglove-sdk SceneUpdate of SDK objects, the plain way the writer's bytes mirror."""
+    m = style.m
+    metadata = [m.KeyValuePair(key="episode", value=str(index))]
+    entities = []
+    for i, (x, y) in enumerate(record.agents[step].tolist()):
+        path = [m.Point3(x=px, y=py, z=0.0) for px, py in record.agents[: step + 1, i].tolist()]
+        entities.append(m.SceneEntity(
+            frame_id="world", id=f"uav_{i}", metadata=metadata,
+            spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=style.uav_colour(i))],
+            texts=[m.TextPrimitive(
+                pose=style.pose(x, y, style.label_height), billboard=True, font_size=12.0, scale_invariant=True,
+                color=style.label, text=f"uav_{i}",
+            )],
+            lines=[m.LinePrimitive(
+                type=m.LinePrimitiveLineType.LineStrip, pose=style.origin, thickness=2.0, scale_invariant=True,
+                points=path, color=style.uav_colour(i),
+            )],
+        ))
+    coverers = record.covered_by[step - 1].tolist() if step > 0 else [-1] * record.targets.shape[1]
+    for j, (x, y) in enumerate(record.targets[step].tolist()):
+        entities.append(m.SceneEntity(frame_id="world", id=f"target_{j}", metadata=metadata, cylinders=[
+            m.CylinderPrimitive(pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
+                                color=style.target_colour(coverers[j])),
+        ]))
+    for k, (x, y) in enumerate(record.threats.tolist()):
+        discs = [m.CylinderPrimitive(pose=style.pose(x, y), size=size, bottom_scale=1.0, top_scale=1.0, color=colour)
+                 for size, colour in ((style.threat_size, style.threat), (style.critical_size, style.critical))]
+        entities.append(m.SceneEntity(frame_id="world", id=f"threat_{k}", metadata=metadata, cylinders=discs))
+    deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
+    return m.SceneUpdate(deletions=deletions, entities=entities)
+
+
+def test_scene_bytes_are_the_sdk_encoding(env: raw_env, records: list) -> None:
+    """The writer assembles each frame from encoded parts: the bytes must be the SDK's SceneUpdate.encode(),
+    here with zero coordinates (which take no bytes) and paths long enough for 3-byte lengths."""
+    from stapp_sb3.recording import writer
+
+    steps = 1200
+    generator = np.random.default_rng(3)
+    agents = generator.uniform(-1.0, 1.0, (steps + 1, 3, 2))
+    agents[1, 0] = [0.0, 0.0]
+    agents[2, 1, 0] = -0.0
+    agents[3, 2, 1] = 0.0
+    targets = np.repeat(generator.uniform(-1.0, 1.0, (1, 3, 2)), steps + 1, axis=0)
+    targets[5:, 1] = [0.0, 0.25]
+    covered_by = generator.integers(-1, 3, (steps, 3))
+    record = dataclasses.replace(records[0], agents=agents, targets=targets, covered_by=covered_by,
+                                 rewards=np.zeros((steps, 3)))
+    style = writer._Style(env.config)
+    scene = writer._EpisodeScene(style, 4, record)
+    frames = [scene.update(step) for step in range(steps + 1)]
+    for step in (0, 1, 2, 3, 4, 5, 6, 400, steps):
+        assert frames[step] == _sdk_scene_update(style, 4, record, step).encode(), f"frame {step}"
+    assert len(frames[steps]) > 3 * 2**14  # each UAV's path over 16 KiB: 3-byte lengths
+
+
 def _pymcap_cli() -> str:
     beside_python = Path(sys.executable).with_name("pymcap-cli")
     found = str(beside_python) if beside_python.is_file() else shutil.which("pymcap-cli")

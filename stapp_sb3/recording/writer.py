@@ -5,6 +5,7 @@ See ``topics.py`` for the time layout and ``docs/mcap.md`` for the file as a who
 
 from __future__ import annotations
 
+import functools
 import inspect
 import json
 import math
@@ -72,8 +73,49 @@ def _check_metadata(metadata: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+# The scene's bytes are assembled from foxglove-sdk's own encode() of message parts, framed as protobuf
+# length-delimited fields (tag byte: field number << 3 | 2). They are the bytes SceneUpdate.encode() gives for the
+# whole message, since prost writes fields in field-number order and a repeated message field is its elements
+# framed one after the other; parts that do not change between frames are encoded once.
+_UPDATE_DELETIONS, _UPDATE_ENTITIES = b"\x0a", b"\x12"  # SceneUpdate fields 1 and 2
+_ENTITY_SPHERES, _ENTITY_LINES, _ENTITY_TEXTS = b"\x4a", b"\x5a", b"\x6a"  # SceneEntity fields 9, 11 and 13
+_POSE = b"\x0a"  # field 1: SpherePrimitive.pose, TextPrimitive.pose and Pose.position
+_LINE_POINTS = b"\x2a"  # LinePrimitive field 5
+
+
+@functools.lru_cache(maxsize=1 << 16)  # the same few thousand lengths, every frame
+def _varint(value: int) -> bytes:
+    """A protobuf varint: 7 bits a byte, low bits first."""
+    encoded = bytearray()
+    while value >= 0x80:
+        encoded.append(value & 0x7F | 0x80)
+        value >>= 7
+    encoded.append(value)
+    return bytes(encoded)
+
+
+def _field(tag: bytes, payload: bytes) -> bytes:
+    """A length-delimited protobuf field: tag, the payload's length as a varint, payload."""
+    return tag + _varint(len(payload)) + payload
+
+
+def _nested_prefix(size: int, layers: Sequence[tuple[bytes, int]]) -> bytes:
+    """The tags and lengths that open length-delimited fields nested around a payload of ``size`` bytes.
+
+    :param layers: from the innermost field out, each field's tag and how many bytes follow, inside it, the payload
+        or the field it holds; the outermost field is then this prefix, the payload and those bytes in order
+    """
+    prefix = b""
+    for tag, after in layers:
+        head = tag + _varint(size)
+        prefix = head + prefix
+        size += len(head) + after
+    return prefix
+
+
 class _Style:
-    """Sizes and colours of the scene, and the foxglove objects that never change (shared by all messages)."""
+    """Sizes and colours of the scene, and the foxglove objects and encoded parts that never change (shared by all
+    messages)."""
 
     def __init__(self, env_config: dict[str, Any]) -> None:
         from matplotlib.colors import to_rgb
@@ -96,6 +138,18 @@ class _Style:
         self.critical_size = self._vector(critical_diameter, critical_diameter, _DISC_HEIGHT / 2)
         self.label_height = 2 * self.radius["uav"]
         self.origin = self.pose(0.0, 0.0)
+        # Encoded parts of every UAV entity: a pose's orientation, and all of the path's LinePrimitive up to its
+        # points (LineStrip is the default type, 0) and after them (its colour).
+        self.orientation = messages.Pose(orientation=self.identity).encode()
+        self.line_head = messages.LinePrimitive(
+            type=messages.LinePrimitiveLineType.LineStrip, pose=self.origin, thickness=_PATH_WIDTH_PX,
+            scale_invariant=True,
+        ).encode()
+        # Vector3(x, y, 0) followed by these bytes is Vector3(x, y, label_height): the label's position.
+        self.label_z = messages.Vector3(x=0.0, y=0.0, z=self.label_height).encode()
+        self.deletion = _field(
+            _UPDATE_DELETIONS, messages.SceneEntityDeletion(type=messages.SceneEntityDeletionType.All).encode()
+        )
 
     def _vector(self, x: float, y: float, z: float) -> Any:
         return self.m.Vector3(x=x, y=y, z=z)
@@ -110,8 +164,51 @@ class _Style:
         return self.uncovered if coverer < 0 else self.covered_colours[coverer % len(self.covered_colours)]
 
 
+class _UavParts:
+    """UAV i's entity in one episode: its encoded parts that never change, and its path so far (framed points).
+
+    Per frame only the position changes. ``Vector3(x, y, 0).encode()`` serves as the path's new point (``Point3``
+    encodes alike: doubles x=1, y=2, z=3), as the sphere's position and, followed by ``style.label_z``, as the
+    label's. ``framing(len(position))`` gives what precedes it in each (a zero coordinate takes no bytes, so the
+    lengths vary): the sphere field is ``sphere + position + sphere_tail`` and the label's ``text + position +
+    text_tail``.
+    """
+
+    def __init__(self, style: _Style, i: int, metadata: list[Any]) -> None:
+        m = style.m
+        colour = style.uav_colour(i)
+        uav_id = f"uav_{i}"
+        self.head = m.SceneEntity(frame_id=topics.FRAME_ID, id=uav_id, metadata=metadata).encode()
+        sphere_rest = m.SpherePrimitive(size=style.uav_size, color=colour).encode()
+        text_rest = m.TextPrimitive(
+            billboard=True, font_size=_LABEL_FONT_PX, scale_invariant=True, color=style.label, text=uav_id
+        ).encode()
+        self.sphere_tail = style.orientation + sphere_rest
+        self.text_tail = style.label_z + style.orientation + text_rest
+        self.line_tail = m.LinePrimitive(color=colour).encode()
+        self.line_size = len(style.line_head) + len(self.line_tail)  # the LinePrimitive's bytes but its points
+        pose = (_POSE, len(style.orientation))
+        self._sphere_layers = [pose, (_POSE, len(sphere_rest)), (_ENTITY_SPHERES, 0)]
+        self._text_layers = [pose, (_POSE, len(text_rest)), (_ENTITY_TEXTS, 0)]
+        self._label_z_size = len(style.label_z)
+        self._framings: dict[int, tuple[bytes, bytes, bytes]] = {}
+        self.path = bytearray()
+
+    def framing(self, size: int) -> tuple[bytes, bytes, bytes]:
+        """The prefixes of a position of ``size`` bytes as a path point, in the sphere field and in the label's."""
+        framing = self._framings.get(size)
+        if framing is None:
+            framing = (
+                _LINE_POINTS + _varint(size),
+                _nested_prefix(size, self._sphere_layers),
+                _nested_prefix(size + self._label_z_size, self._text_layers),
+            )
+            self._framings[size] = framing
+        return framing
+
+
 class _EpisodeScene:
-    """The ``/scene`` updates of one episode. Threat entities never change and are built once."""
+    """The ``/scene`` updates of one episode, encoded. Threat entities never change and are encoded once."""
 
     def __init__(self, style: _Style, index: int, record: EpisodeRecord) -> None:
         self.style = style
@@ -120,11 +217,12 @@ class _EpisodeScene:
         self.covered_by = record.covered_by.tolist()
         # Every entity carries its episode; the frame's step is its log time (see topics.py).
         self.metadata = [style.m.KeyValuePair(key="episode", value=str(index))]
-        self.uav_ids = [f"uav_{i}" for i in range(record.agents.shape[1])]
+        self.uavs = [_UavParts(style, i, self.metadata) for i in range(record.agents.shape[1])]
         self.target_ids = [f"target_{j}" for j in range(record.targets.shape[1])]
-        self.paths: list[list[Any]] = [[] for _ in self.uav_ids]
-        self.previous_targets: list[tuple[Any, Any]] = [(None, None) for _ in self.target_ids]
-        self.threat_entities = [self._threat(k, x, y) for k, (x, y) in enumerate(record.threats.tolist())]
+        self.previous_targets: list[tuple[Any, bytes]] = [(None, b"") for _ in self.target_ids]
+        self.threat_entities = b"".join(
+            _field(_UPDATE_ENTITIES, self._threat(k, x, y).encode()) for k, (x, y) in enumerate(record.threats.tolist())
+        )
 
     def _threat(self, k: int, x: float, y: float) -> Any:
         """Threat k: an opaque disc, over a thinner translucent one sigma wider, which shows as the critical-area
@@ -141,28 +239,24 @@ class _EpisodeScene:
             frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=self.metadata, cylinders=discs
         )
 
-    def _uav(self, i: int, x: float, y: float) -> Any:
-        """UAV i: a sphere, its label above it and its path so far (a LineStrip)."""
-        style, m = self.style, self.style.m
-        self.paths[i].append(m.Point3(x=x, y=y, z=0.0))
-        colour = style.uav_colour(i)
-        return m.SceneEntity(
-            frame_id=topics.FRAME_ID, id=self.uav_ids[i], metadata=self.metadata,
-            spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=colour)],
-            texts=[m.TextPrimitive(
-                pose=style.pose(x, y, style.label_height), billboard=True, font_size=_LABEL_FONT_PX,
-                scale_invariant=True, color=style.label, text=self.uav_ids[i],
-            )],
-            lines=[m.LinePrimitive(
-                type=m.LinePrimitiveLineType.LineStrip, pose=style.origin, thickness=_PATH_WIDTH_PX,
-                scale_invariant=True, points=self.paths[i], color=colour,
-            )],
-        )
+    def _uav(self, i: int, x: float, y: float) -> bytes:
+        """UAV i, a framed entity: a sphere, its label above it and its path so far (a LineStrip)."""
+        uav = self.uavs[i]
+        position = self.style.m.Vector3(x=x, y=y, z=0.0).encode()
+        point, sphere, text = uav.framing(len(position))
+        uav.path += point + position
+        line = _ENTITY_LINES + _varint(len(uav.path) + uav.line_size)
+        entity = b"".join((
+            uav.head, sphere, position, uav.sphere_tail,
+            line, self.style.line_head, uav.path, uav.line_tail,
+            text, position, uav.text_tail,
+        ))
+        return _UPDATE_ENTITIES + _varint(len(entity)) + entity
 
-    def _target(self, j: int, x: float, y: float, coverer: int) -> Any:
-        """Target j: a cylinder, grey when uncovered, else in the colour of the UAV covering it.
+    def _target(self, j: int, x: float, y: float, coverer: int) -> bytes:
+        """Target j, a framed entity: a cylinder, grey when uncovered, else in the colour of the UAV covering it.
 
-        Static targets rarely change coverage, so the previous frame's entity is reused while nothing changed.
+        Static targets rarely change coverage, so the previous frame's bytes are reused while nothing changed.
         """
         key = (x, y, coverer)
         if self.previous_targets[j][0] == key:
@@ -175,20 +269,20 @@ class _EpisodeScene:
                 color=style.target_colour(coverer),
             )],
         )
-        self.previous_targets[j] = (key, entity)
-        return entity
+        framed = _field(_UPDATE_ENTITIES, entity.encode())
+        self.previous_targets[j] = (key, framed)
+        return framed
 
-    def update(self, step: int) -> Any:
-        """The SceneUpdate of frame ``step`` (0: the layout); frames must be asked for in order."""
-        m = self.style.m
+    def update(self, step: int) -> bytes:
+        """The encoded SceneUpdate of frame ``step`` (0: the layout); frames must be asked for in order."""
         # Coverage is what the env reported after each step; frame 0 (the layout) shows none.
         coverers = self.covered_by[step - 1] if step > 0 else [-1] * len(self.target_ids)
-        entities = [self._uav(i, x, y) for i, (x, y) in enumerate(self.agents[step])]
-        entities += [self._target(j, x, y, coverers[j]) for j, (x, y) in enumerate(self.targets[step])]
-        entities += self.threat_entities
         # A new episode starts from an empty scene, whatever the previous one left.
-        deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
-        return m.SceneUpdate(deletions=deletions, entities=entities)
+        fields = [self.style.deletion] if step == 0 else []
+        fields += [self._uav(i, x, y) for i, (x, y) in enumerate(self.agents[step])]
+        fields += [self._target(j, x, y, coverers[j]) for j, (x, y) in enumerate(self.targets[step])]
+        fields.append(self.threat_entities)
+        return b"".join(fields)
 
 
 def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
@@ -229,8 +323,8 @@ class _Channels:
     def __init__(self) -> None:
         foxglove = _foxglove()
         self.context = foxglove.Context()
-        # SceneUpdates go out as their own encode() on a channel with their own schema: the same bytes and schema
-        # as SceneUpdateChannel, at half its logging cost (measured in benchmarks/mcap_write.py's development).
+        # SceneUpdates go out as the bytes _EpisodeScene assembles, on a channel with SceneUpdate's schema: the same
+        # bytes and schema as SceneUpdateChannel, at half its logging cost (measured in benchmarks/mcap_write.py).
         scene_update = foxglove.messages.SceneUpdate
         self.scene = foxglove.Channel(
             topics.SCENE_TOPIC, schema=scene_update.get_schema(), message_encoding="protobuf", context=self.context
@@ -250,7 +344,7 @@ class _Channels:
         metrics = _step_metrics(index, record)
         for step in range(record.steps + 1):
             log_time = start_time_ns + step * dt_ns
-            self.scene.log(scene.update(step).encode(), log_time=log_time)
+            self.scene.log(scene.update(step), log_time=log_time)
             if step > 0:
                 self.metrics.log(_JSON.encode(metrics[step - 1]), log_time=log_time)
 
@@ -260,8 +354,11 @@ def _write(path: str, records: Sequence[EpisodeRecord], run: dict[str, Any]) -> 
     style = _Style(run["env_config"])
     dt_ns = round(run["env_config"]["dt"] * 1e9)
     channels = _Channels()
+    # zstd level 1: on these files (every frame repeats the paths of the one before) as small as the default
+    # level's, in about half its time (measured with benchmarks/mcap_write.py).
+    options = foxglove.mcap.MCAPWriteOptions(compression_level=1)
     try:
-        with foxglove.open_mcap(path, context=channels.context) as writer:
+        with foxglove.open_mcap(path, context=channels.context, writer_options=options) as writer:
             start_step = 0
             for index, record in enumerate(records):
                 channels.log_episode(style, index, record, start_step * dt_ns, dt_ns, run)
