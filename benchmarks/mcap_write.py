@@ -54,8 +54,11 @@ def time_policy(policy: Policy, layouts: list, env_config: dict, repeats: int, f
         started = time.perf_counter()
         result = evaluate(policy, layouts, env_config)
         evaluated = time.perf_counter()
-        write_mcap(folder / f"{policy.name}-{repeat}.mcap", result.records,
-                   {"env_config": result.env_config, "policy": policy.name, "seed": 0, "scenarios": None})
+        write_mcap(
+            folder / f"{policy.name}-{repeat}.mcap",
+            result.records,
+            {"env_config": result.env_config, "policy": policy.name, "seed": 0, "scenarios": None},
+        )
         finished = time.perf_counter()
         recorded.append(finished - started)
         writes.append(finished - evaluated)
@@ -89,8 +92,10 @@ def main() -> int:
         for policy in policies:
             row = time_policy(policy, layouts, env_config, args.repeats, Path(folder))
             worst = max(worst, row["slowdown"])
-            print(f"| {policy.name} | {row['frames']} | {row['eval_s']:.3f} | {row['eval_mcap_s']:.3f} | "
-                  f"{row['write_s']:.3f} | {row['frames_per_s']:.0f} | {row['slowdown']:.2f}x |")
+            print(
+                f"| {policy.name} | {row['frames']} | {row['eval_s']:.3f} | {row['eval_mcap_s']:.3f} | "
+                f"{row['write_s']:.3f} | {row['frames_per_s']:.0f} | {row['slowdown']:.2f}x |"
+            )
     verdict = "ok" if worst <= MAX_SLOWDOWN else "FAIL"
     print(f"worst slowdown {worst:.2f}x (limit {MAX_SLOWDOWN:.0f}x): {verdict}")
     return 0 if worst <= MAX_SLOWDOWN else 1

@@ -62,8 +62,19 @@ def _assert_same_episode(replayed, record) -> None:
     assert replayed.scenario_id == record.id
     assert replayed.completed == record.completed
     assert replayed.steps == record.steps
-    for name in ("agents", "targets", "threats", "rewards", "r1", "r2", "r3", "agent_agent_collisions",
-                 "agent_threat_collisions", "covered_by", "path_lengths"):
+    for name in (
+        "agents",
+        "targets",
+        "threats",
+        "rewards",
+        "r1",
+        "r2",
+        "r3",
+        "agent_agent_collisions",
+        "agent_threat_collisions",
+        "covered_by",
+        "path_lengths",
+    ):
         np.testing.assert_array_equal(getattr(replayed, name), getattr(record, name), err_msg=name)
 
 
@@ -83,14 +94,35 @@ def test_round_trip_matches_stapp_evaluate_trajectories(tmp_path: Path, scenario
     document = json.loads(scenario_file.read_text())
     scenarios.write_text(json.dumps({**document, "scenarios": document["scenarios"][:3]}))
     result, recording = tmp_path / "result.json", tmp_path / "result.mcap"
-    assert main(["evaluate", "--policy", "random", "--scenarios", str(scenarios), "--max-steps", str(MAX_STEPS),
-                 "--seed", "2", "--out", str(result), "--mcap", str(recording)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "random",
+                "--scenarios",
+                str(scenarios),
+                "--max-steps",
+                str(MAX_STEPS),
+                "--seed",
+                "2",
+                "--out",
+                str(result),
+                "--mcap",
+                str(recording),
+            ]
+        )
+        == 0
+    )
     episodes = json.loads(result.read_text())["episodes"]
     replayed = read_mcap(recording)
     assert len(replayed) == len(episodes) == 3
     for episode, evaluated in zip(replayed, episodes, strict=True):
         assert (episode.scenario_id, episode.steps, episode.completed) == (
-            evaluated["id"], evaluated["steps"], evaluated["completed"])
+            evaluated["id"],
+            evaluated["steps"],
+            evaluated["completed"],
+        )
         assert episode.agents.tolist() == evaluated["agents"]
         assert episode.targets.tolist() == evaluated["targets"]
         assert int(episode.agent_threat_collisions.sum()) == evaluated["agent_threat_collisions"]
@@ -130,8 +162,11 @@ def test_summary_and_every_message_decodes(recording: Path, records: list) -> No
     assert summary.statistics.message_count == frames + steps + N_EPISODES == len(decoded)
     assert len(summary.chunk_indexes) == N_EPISODES
     schema_names = {summary.schemas[channel.schema_id].name: channel.topic for channel in summary.channels.values()}
-    assert schema_names == {"foxglove.SceneUpdate": "/scene", "stapp.StepMetrics": "/metrics",
-                            "stapp.Episode": "/episode"}
+    assert schema_names == {
+        "foxglove.SceneUpdate": "/scene",
+        "stapp.StepMetrics": "/metrics",
+        "stapp.Episode": "/episode",
+    }
     assert metadata[topics.RECORDING_METADATA]["episodes"] == str(N_EPISODES)
     metrics = [message for topic, message in decoded if topic == "/metrics"]
     assert metrics[0]["r2"][1] == records[0].r2[0, 1] and metrics[0]["reward"][2] == records[0].rewards[0, 2]
@@ -190,27 +225,57 @@ def _sdk_scene_update(style, index: int, record, step: int):
     entities = []
     for i, (x, y) in enumerate(record.agents[step].tolist()):
         path = [m.Point3(x=px, y=py, z=0.0) for px, py in record.agents[: step + 1, i].tolist()]
-        entities.append(m.SceneEntity(
-            frame_id="world", id=f"uav_{i}", metadata=metadata,
-            spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=style.uav_colour(i))],
-            texts=[m.TextPrimitive(
-                pose=style.pose(x, y, style.label_height), billboard=True, font_size=12.0, scale_invariant=True,
-                color=style.label, text=f"uav_{i}",
-            )],
-            lines=[m.LinePrimitive(
-                type=m.LinePrimitiveLineType.LineStrip, pose=style.origin, thickness=2.0, scale_invariant=True,
-                points=path, color=style.uav_colour(i),
-            )],
-        ))
+        entities.append(
+            m.SceneEntity(
+                frame_id="world",
+                id=f"uav_{i}",
+                metadata=metadata,
+                spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=style.uav_colour(i))],
+                texts=[
+                    m.TextPrimitive(
+                        pose=style.pose(x, y, style.label_height),
+                        billboard=True,
+                        font_size=12.0,
+                        scale_invariant=True,
+                        color=style.label,
+                        text=f"uav_{i}",
+                    )
+                ],
+                lines=[
+                    m.LinePrimitive(
+                        type=m.LinePrimitiveLineType.LineStrip,
+                        pose=style.origin,
+                        thickness=2.0,
+                        scale_invariant=True,
+                        points=path,
+                        color=style.uav_colour(i),
+                    )
+                ],
+            )
+        )
     coverers = record.covered_by[step - 1].tolist() if step > 0 else [-1] * record.targets.shape[1]
     for j, (x, y) in enumerate(record.targets[step].tolist()):
-        entities.append(m.SceneEntity(frame_id="world", id=f"target_{j}", metadata=metadata, cylinders=[
-            m.CylinderPrimitive(pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
-                                color=style.target_colour(coverers[j])),
-        ]))
+        entities.append(
+            m.SceneEntity(
+                frame_id="world",
+                id=f"target_{j}",
+                metadata=metadata,
+                cylinders=[
+                    m.CylinderPrimitive(
+                        pose=style.pose(x, y),
+                        size=style.target_size,
+                        bottom_scale=1.0,
+                        top_scale=1.0,
+                        color=style.target_colour(coverers[j]),
+                    ),
+                ],
+            )
+        )
     for k, (x, y) in enumerate(record.threats.tolist()):
-        discs = [m.CylinderPrimitive(pose=style.pose(x, y), size=size, bottom_scale=1.0, top_scale=1.0, color=colour)
-                 for size, colour in ((style.threat_size, style.threat), (style.critical_size, style.critical))]
+        discs = [
+            m.CylinderPrimitive(pose=style.pose(x, y), size=size, bottom_scale=1.0, top_scale=1.0, color=colour)
+            for size, colour in ((style.threat_size, style.threat), (style.critical_size, style.critical))
+        ]
         entities.append(m.SceneEntity(frame_id="world", id=f"threat_{k}", metadata=metadata, cylinders=discs))
     deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
     return m.SceneUpdate(deletions=deletions, entities=entities)
@@ -230,8 +295,9 @@ def test_scene_bytes_are_the_sdk_encoding(env: raw_env, records: list) -> None:
     targets = np.repeat(generator.uniform(-1.0, 1.0, (1, 3, 2)), steps + 1, axis=0)
     targets[5:, 1] = [0.0, 0.25]
     covered_by = generator.integers(-1, 3, (steps, 3))
-    record = dataclasses.replace(records[0], agents=agents, targets=targets, covered_by=covered_by,
-                                 rewards=np.zeros((steps, 3)))
+    record = dataclasses.replace(
+        records[0], agents=agents, targets=targets, covered_by=covered_by, rewards=np.zeros((steps, 3))
+    )
     style = writer._Style(env.config)
     scene = writer._EpisodeScene(style, 4, record)
     frames = [scene.update(step) for step in range(steps + 1)]
@@ -341,8 +407,9 @@ def test_record_episodes_and_a_partial_env_config(tmp_path: Path, env: raw_env, 
     assert [e.scenario_id for e in episodes] == [layout.id for layout in layouts]
     assert (episodes[0].policy, episodes[0].seed, episodes[0].env_config) == ("random", 3, env.config)
     _assert_same_episode(episodes[1], records[1])
-    write_mcap(tmp_path / "partial.mcap", records, {"env_config": {"dt": 0.05}, "policy": "p", "seed": None,
-                                                    "scenarios": None})
+    write_mcap(
+        tmp_path / "partial.mcap", records, {"env_config": {"dt": 0.05}, "policy": "p", "seed": None, "scenarios": None}
+    )
     replayed = read_mcap(tmp_path / "partial.mcap")[1]
     assert replayed.env_config == {**raw_env().config, "dt": 0.05}
     assert replayed.log_times[0] == (records[0].steps + 1) * 50_000_000
@@ -363,16 +430,38 @@ def test_render_gif_and_png_frames(tmp_path: Path, recording: Path, records: lis
 
 def test_cli_record_then_replay(tmp_path: Path, scenario_file: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "cli.mcap"
-    assert main(["record", "--policy", "random", "--scenarios", str(scenario_file), "--out", str(out),
-                 "--episodes", "2", "--seed", "4", "--max-steps", "6"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                "--policy",
+                "random",
+                "--scenarios",
+                str(scenario_file),
+                "--out",
+                str(out),
+                "--episodes",
+                "2",
+                "--seed",
+                "4",
+                "--max-steps",
+                "6",
+            ]
+        )
+        == 0
+    )
     assert "2 episodes" in capsys.readouterr().out
     assert main(["replay", str(out), "--episode", "1", "--out", str(tmp_path / "one.gif")]) == 0
     printed = capsys.readouterr().out
     assert "s101-0000" in printed and "s101-0001" in printed and (tmp_path / "one.gif").is_file()
     assert main(["replay", str(out), "--episode", "7", "--out", str(tmp_path / "x.gif")]) == 2
     assert "--episode 7" in capsys.readouterr().err
-    assert main(["record", "--policy", "random", "--scenarios", str(scenario_file), "--out", str(out),
-                 "--episodes", "1000"]) == 2
+    assert (
+        main(
+            ["record", "--policy", "random", "--scenarios", str(scenario_file), "--out", str(out), "--episodes", "1000"]
+        )
+        == 2
+    )
 
 
 def test_cli_replay_of_a_truncated_file(tmp_path: Path, recording: Path, capsys: pytest.CaptureFixture) -> None:

@@ -142,7 +142,9 @@ class _Style:
         # points (LineStrip is the default type, 0) and after them (its colour).
         self.orientation = messages.Pose(orientation=self.identity).encode()
         self.line_head = messages.LinePrimitive(
-            type=messages.LinePrimitiveLineType.LineStrip, pose=self.origin, thickness=_PATH_WIDTH_PX,
+            type=messages.LinePrimitiveLineType.LineStrip,
+            pose=self.origin,
+            thickness=_PATH_WIDTH_PX,
             scale_invariant=True,
         ).encode()
         # Vector3(x, y, 0) followed by these bytes is Vector3(x, y, label_height): the label's position.
@@ -228,16 +230,22 @@ class _EpisodeScene:
         """Threat k: an opaque disc, over a thinner translucent one sigma wider, which shows as the critical-area
         ring of width sigma around it."""
         style, m = self.style, self.style.m
-        discs = [m.CylinderPrimitive(
-            pose=style.pose(x, y), size=style.threat_size, bottom_scale=1.0, top_scale=1.0, color=style.threat
-        )]
+        discs = [
+            m.CylinderPrimitive(
+                pose=style.pose(x, y), size=style.threat_size, bottom_scale=1.0, top_scale=1.0, color=style.threat
+            )
+        ]
         if style.sigma > 0:
-            discs.append(m.CylinderPrimitive(
-                pose=style.pose(x, y), size=style.critical_size, bottom_scale=1.0, top_scale=1.0, color=style.critical
-            ))
-        return m.SceneEntity(
-            frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=self.metadata, cylinders=discs
-        )
+            discs.append(
+                m.CylinderPrimitive(
+                    pose=style.pose(x, y),
+                    size=style.critical_size,
+                    bottom_scale=1.0,
+                    top_scale=1.0,
+                    color=style.critical,
+                )
+            )
+        return m.SceneEntity(frame_id=topics.FRAME_ID, id=f"threat_{k}", metadata=self.metadata, cylinders=discs)
 
     def _uav(self, i: int, x: float, y: float) -> bytes:
         """UAV i, a framed entity: a sphere, its label above it and its path so far (a LineStrip)."""
@@ -246,11 +254,21 @@ class _EpisodeScene:
         point, sphere, text = uav.framing(len(position))
         uav.path += point + position
         line = _ENTITY_LINES + _varint(len(uav.path) + uav.line_size)
-        entity = b"".join((
-            uav.head, sphere, position, uav.sphere_tail,
-            line, self.style.line_head, uav.path, uav.line_tail,
-            text, position, uav.text_tail,
-        ))
+        entity = b"".join(
+            (
+                uav.head,
+                sphere,
+                position,
+                uav.sphere_tail,
+                line,
+                self.style.line_head,
+                uav.path,
+                uav.line_tail,
+                text,
+                position,
+                uav.text_tail,
+            )
+        )
         return _UPDATE_ENTITIES + _varint(len(entity)) + entity
 
     def _target(self, j: int, x: float, y: float, coverer: int) -> bytes:
@@ -263,11 +281,18 @@ class _EpisodeScene:
             return self.previous_targets[j][1]
         style, m = self.style, self.style.m
         entity = m.SceneEntity(
-            frame_id=topics.FRAME_ID, id=self.target_ids[j], metadata=self.metadata,
-            cylinders=[m.CylinderPrimitive(
-                pose=style.pose(x, y), size=style.target_size, bottom_scale=1.0, top_scale=1.0,
-                color=style.target_colour(coverer),
-            )],
+            frame_id=topics.FRAME_ID,
+            id=self.target_ids[j],
+            metadata=self.metadata,
+            cylinders=[
+                m.CylinderPrimitive(
+                    pose=style.pose(x, y),
+                    size=style.target_size,
+                    bottom_scale=1.0,
+                    top_scale=1.0,
+                    color=style.target_colour(coverer),
+                )
+            ],
         )
         framed = _field(_UPDATE_ENTITIES, entity.encode())
         self.previous_targets[j] = (key, framed)
@@ -289,15 +314,28 @@ def _step_metrics(index: int, record: EpisodeRecord) -> list[dict[str, Any]]:
     """The ``/metrics`` messages of an episode, one per step (steps 1..steps); per-UAV values are lists by UAV."""
     covered_counts = (record.covered_by >= 0).sum(axis=1).tolist()
     columns = zip(
-        record.rewards.tolist(), record.r1.tolist(), record.r2.tolist(), record.r3.tolist(),
-        record.agent_agent_collisions.tolist(), record.agent_threat_collisions.tolist(), covered_counts,
+        record.rewards.tolist(),
+        record.r1.tolist(),
+        record.r2.tolist(),
+        record.r3.tolist(),
+        record.agent_agent_collisions.tolist(),
+        record.agent_threat_collisions.tolist(),
+        covered_counts,
         record.covered_by.tolist(),
         strict=True,
     )
     return [
         {
-            "episode": index, "step": step, "reward": reward, "r1": r1, "r2": r2, "r3": r3,
-            "agent_agent_collisions": uu, "agent_threat_collisions": ud, "targets_covered": covered, "covered_by": by,
+            "episode": index,
+            "step": step,
+            "reward": reward,
+            "r1": r1,
+            "r2": r2,
+            "r3": r3,
+            "agent_agent_collisions": uu,
+            "agent_threat_collisions": ud,
+            "targets_covered": covered,
+            "covered_by": by,
         }
         for step, (reward, r1, r2, r3, uu, ud, covered, by) in enumerate(columns, start=1)
     ]
@@ -336,8 +374,9 @@ class _Channels:
         for channel in (self.scene, self.metrics, self.episode):
             channel.close()
 
-    def log_episode(self, style: _Style, index: int, record: EpisodeRecord, start_time_ns: int, dt_ns: int,
-                    run: dict[str, Any]) -> None:
+    def log_episode(
+        self, style: _Style, index: int, record: EpisodeRecord, start_time_ns: int, dt_ns: int, run: dict[str, Any]
+    ) -> None:
         header = _episode_header(index, record, start_time_ns, dt_ns, run)
         self.episode.log(_JSON.encode(header), log_time=start_time_ns)
         scene = _EpisodeScene(style, index, record)
@@ -364,14 +403,17 @@ def _write(path: str, records: Sequence[EpisodeRecord], run: dict[str, Any]) -> 
                 channels.log_episode(style, index, record, start_step * dt_ns, dt_ns, run)
                 writer.flush()  # one chunk per episode: a damaged chunk costs only its own episode
                 start_step += record.steps + 1
-            writer.write_metadata(topics.RECORDING_METADATA, {
-                "format": topics.FORMAT,
-                "episodes": str(len(records)),
-                "policy": run["policy"],
-                "seed": json.dumps(run["seed"]),
-                "scenarios": json.dumps(run["scenarios"]),
-                "env_config": json.dumps(run["env_config"]),
-            })
+            writer.write_metadata(
+                topics.RECORDING_METADATA,
+                {
+                    "format": topics.FORMAT,
+                    "episodes": str(len(records)),
+                    "policy": run["policy"],
+                    "seed": json.dumps(run["seed"]),
+                    "scenarios": json.dumps(run["scenarios"]),
+                    "env_config": json.dumps(run["env_config"]),
+                },
+            )
     finally:
         channels.close()
 
