@@ -3,8 +3,9 @@
 Compares, in one process with interleaved repeats (medians reported):
 - SB3's TD3 with parameter sharing (each VecEnv row is one agent's transition), the reference of issue 3;
 - our MATD3 and MADDPG (joint transitions, centralized critics, networks batched over agents);
-- a per-agent-loop MADDPG written here: the same maths with one actor and one critic module per agent and a Python
-  loop over agents in the update, the way MADDPG is usually written.
+- per-agent-loop MADDPG and MATD3 written here: the same maths with one actor and one (or two) critic modules per
+  agent and a Python loop over agents in the update, the way MADDPG is usually written; each of our algorithms is
+  compared with the loop of its own maths.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
 vector step, 2 x 128 networks.
@@ -43,46 +44,72 @@ def mlp(in_dim: int, out_dim: int, squash: bool) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class PerAgentLoopMADDPG:
-    """Reference: MADDPG (eqs. 3-4) with a module per agent and a loop over agents, on a MADDPG's replay buffer."""
+class PerAgentLoop:
+    """Reference: MADDPG (eqs. 3-4) with a module per agent and a loop over agents, on a MADDPG's replay buffer.
+    With ``n_critics=2, policy_delay=2, target_policy_noise=0.2`` it is MATD3's maths (twin critics with the
+    minimum in the target, target policy smoothing, delayed actor and target updates)."""
 
-    def __init__(self, n_agents: int, obs_dim: int, gamma: float = 0.95, tau: float = 0.01) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        n_critics: int = 1,
+        policy_delay: int = 1,
+        target_policy_noise: float = 0.0,
+        target_noise_clip: float = 0.5,
+        gamma: float = 0.95,
+        tau: float = 0.01,
+    ) -> None:
         joint = n_agents * (obs_dim + 2)
         self.n_agents, self.gamma, self.tau = n_agents, gamma, tau
+        self.policy_delay, self.noise, self.noise_clip = policy_delay, target_policy_noise, target_noise_clip
         self.actors = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
-        self.critics = [mlp(joint, 1, False) for _ in range(n_agents)]
+        self.critics = [[mlp(joint, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
         self.actor_targets = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
-        self.critic_targets = [mlp(joint, 1, False) for _ in range(n_agents)]
-        for online, target in zip(self.actors + self.critics, self.actor_targets + self.critic_targets):
+        self.critic_targets = [[mlp(joint, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
+        self.pairs = list(zip(self.actors, self.actor_targets)) + [
+            pair for online, target in zip(self.critics, self.critic_targets) for pair in zip(online, target)
+        ]
+        for online, target in self.pairs:
             target.load_state_dict(online.state_dict())
         self.actor_optimizers = [th.optim.Adam(actor.parameters(), lr=1e-3) for actor in self.actors]
-        self.critic_optimizers = [th.optim.Adam(critic.parameters(), lr=1e-3) for critic in self.critics]
+        self.critic_optimizers = [
+            th.optim.Adam([p for critic in critics for p in critic.parameters()], lr=1e-3) for critics in self.critics
+        ]
+        self.n_updates = 0
 
     def update(self, replay) -> None:
         obs, actions, next_obs = replay.observations, replay.actions, replay.next_observations
         batch = obs.shape[0]
+        self.n_updates += 1
+        delayed = self.n_updates % self.policy_delay == 0
         for i in range(self.n_agents):
             with th.no_grad():
                 next_actions = th.stack([self.actor_targets[j](next_obs[:, j]) for j in range(self.n_agents)], 1)
-                next_q = self.critic_targets[i](
-                    th.cat([next_obs.reshape(batch, -1), next_actions.reshape(batch, -1)], 1)
-                )
-                target = replay.rewards[:, i : i + 1] + (1 - replay.dones) * self.gamma * next_q
-            q = self.critics[i](th.cat([obs.reshape(batch, -1), actions.reshape(batch, -1)], 1))
-            critic_loss = F.mse_loss(q, target)
+                if self.noise > 0:
+                    smoothing = (th.randn_like(next_actions) * self.noise).clamp(-self.noise_clip, self.noise_clip)
+                    next_actions = (next_actions + smoothing).clamp(-1, 1)
+                next_input = th.cat([next_obs.reshape(batch, -1), next_actions.reshape(batch, -1)], 1)
+                next_q = th.min(th.cat([target(next_input) for target in self.critic_targets[i]], 1), 1).values
+                target = replay.rewards[:, i : i + 1] + (1 - replay.dones) * self.gamma * next_q[:, None]
+            current = th.cat([obs.reshape(batch, -1), actions.reshape(batch, -1)], 1)
+            critic_loss = sum(F.mse_loss(critic(current), target) for critic in self.critics[i])
             self.critic_optimizers[i].zero_grad()
             critic_loss.backward()
             self.critic_optimizers[i].step()
-            own = actions.clone()
-            own[:, i] = self.actors[i](obs[:, i])
-            actor_loss = -self.critics[i](th.cat([obs.reshape(batch, -1), own.reshape(batch, -1)], 1)).mean()
-            self.actor_optimizers[i].zero_grad()
-            actor_loss.backward()
-            self.actor_optimizers[i].step()
-        with th.no_grad():
-            for online, target in zip(self.actors + self.critics, self.actor_targets + self.critic_targets):
-                for p, p_target in zip(online.parameters(), target.parameters()):
-                    p_target.mul_(1 - self.tau).add_(self.tau * p)
+            if delayed:
+                own = actions.clone()
+                own[:, i] = self.actors[i](obs[:, i])
+                actor_input = th.cat([obs.reshape(batch, -1), own.reshape(batch, -1)], 1)
+                actor_loss = -self.critics[i][0](actor_input).mean()
+                self.actor_optimizers[i].zero_grad()
+                actor_loss.backward()
+                self.actor_optimizers[i].step()
+        if delayed:
+            with th.no_grad():
+                for online, target in self.pairs:
+                    for p, p_target in zip(online.parameters(), target.parameters()):
+                        p_target.mul_(1 - self.tau).add_(self.tau * p)
 
 
 def build(name: str, n_uavs: int):
@@ -124,20 +151,29 @@ def main() -> None:
     parser.add_argument("--n-uavs", type=int, nargs="+", default=[3, 5])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="short measurements")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (stapp train's default: 1)")
     args = parser.parse_args()
+    th.set_num_threads(args.threads)
     vector_steps, n_updates = (60, 60) if args.quick else (400, 300)
     print(
         f"torch {th.__version__}, {th.get_num_threads()} threads; {N_ENVS} sub-envs, batch {BATCH}, 2x128 nets;"
         f" {args.repeats} interleaved repeats, medians"
     )
-    print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs per-agent loop |")
+    print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs its per-agent loop |")
     print("|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
         models = {name: build(name, n_uavs) for name in ("td3", "matd3", "maddpg")}
-        loop = PerAgentLoopMADDPG(n_uavs, models["maddpg"].observation_space.shape[0])
+        obs_dim = models["maddpg"].observation_space.shape[0]
+        loops = {
+            "per-agent loop (maddpg)": PerAgentLoop(n_uavs, obs_dim),
+            "per-agent loop (matd3)": PerAgentLoop(
+                n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2
+            ),
+        }
         buffer = models["maddpg"].replay_buffer
         updates = {name: (lambda m=model: m.train(1, BATCH)) for name, model in models.items()}
-        updates["per-agent loop"] = lambda loop=loop, buffer=buffer: loop.update(buffer.sample(BATCH))
+        for name, loop in loops.items():
+            updates[name] = lambda loop=loop, buffer=buffer: loop.update(buffer.sample(BATCH))
         env_rates: dict[str, list[float]] = {name: [] for name in models}
         update_rates: dict[str, list[float]] = {name: [] for name in updates}
         for _ in range(args.repeats):
@@ -150,11 +186,8 @@ def main() -> None:
         for name in updates:
             steps = f"{env_rate[name]:.0f}" if name in env_rate else "-"
             ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
-            loop_ratio = (
-                "-"
-                if name in ("td3", "per-agent loop")
-                else f"{update_rate[name] / update_rate['per-agent loop']:.1f}x"
-            )
+            reference = f"per-agent loop ({name})"
+            loop_ratio = f"{update_rate[name] / update_rate[reference]:.1f}x" if reference in update_rate else "-"
             print(f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio} |")
 
 

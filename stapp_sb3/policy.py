@@ -14,6 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from stapp_sb3.envs.encoding import AssignmentEncoding, make_encoding
 from stapp_sb3.pretrained import PRETRAINED_DIR
 
 # Which algorithm class loads a zip, by the module of the policy class recorded in SB3's "data" file.
@@ -59,16 +60,28 @@ class RandomPolicy:
 
 
 class ModelPolicy:
-    """A trained model (anything with SB3's ``predict``), acting deterministically on the VecEnv row layout."""
+    """A trained model (anything with SB3's ``predict``), acting deterministically on the VecEnv row layout.
 
-    def __init__(self, model: Any, name: str) -> None:
+    :param encoding: applied to the env's observations first (the ``observation_encoding`` the model was trained
+        with, ``stapp_sb3.envs.encoding``); None: the model reads the env's observations as they are
+    """
+
+    def __init__(self, model: Any, name: str, encoding: AssignmentEncoding | None = None) -> None:
         self.model = model
         self.name = name
+        self.encoding = encoding
+
+    @classmethod
+    def for_env(cls, model: Any, name: str, env: Any) -> ModelPolicy:
+        """The model with the observation encoding it records (``model.observation_encoding``, "spec" if none)."""
+        return cls(model, name, make_encoding(getattr(model, "observation_encoding", "spec"), env))
 
     def reset(self) -> None:
         pass
 
     def act(self, observations: np.ndarray) -> np.ndarray:
+        if self.encoding is not None:
+            observations = self.encoding.encode(observations)
         actions, _ = self.model.predict(observations, deterministic=True)
         return actions
 
@@ -111,7 +124,7 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
         return _import("stapp_sb3.planners:ClassicalPlanner").for_env(env)
     shipped = shipped_policies()
     if spec in shipped:
-        return _checked(ModelPolicy(algorithm_of(shipped[spec]).load(shipped[spec], device=device), spec), env)
+        return model_policy(algorithm_of(shipped[spec]).load(shipped[spec], device=device), spec, env)
     prefix, _, rest = spec.partition(":")
     if rest and prefix in ALGORITHM_BY_PREFIX:
         algorithm, path = _import(ALGORITHM_BY_PREFIX[prefix]), rest
@@ -123,19 +136,28 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
         algorithm = algorithm_of(path)
     if not Path(path).is_file():
         raise ValueError(f"--policy {spec!r}: no such model file {path!r}")
-    return _checked(ModelPolicy(algorithm.load(path, device=device), spec), env)
+    return model_policy(algorithm.load(path, device=device), spec, env)
 
 
-def _checked(policy: ModelPolicy, env: Any) -> ModelPolicy:
-    """Refuse a model trained for another world than ``env``'s (its observation size or its number of UAVs)."""
-    model_shape = policy.model.observation_space.shape
-    env_shape = env.observation_space(env.possible_agents[0]).shape
-    model_uavs = getattr(policy.model, "n_agents", None)
+def model_policy(model: Any, spec: str, env: Any) -> Policy:
+    """``model`` flying ``env`` as it was trained to: with its observation encoding, and behind the safety filter
+    if it was trained with one in the loop (``model.safety_filter``). Refused if trained for another world (its
+    observation size after its encoding, or its number of UAVs)."""
+    policy = ModelPolicy.for_env(model, spec, env)
+    model_shape = model.observation_space.shape
+    if policy.encoding is None:
+        env_shape = env.observation_space(env.possible_agents[0]).shape
+    else:
+        env_shape = policy.encoding.observation_space.shape
+    model_uavs = getattr(model, "n_agents", None)
     if model_shape != env_shape or (model_uavs is not None and model_uavs != env.n_uavs):
         trained = f"{model_uavs} UAVs, " if model_uavs is not None else ""
+        encoded = "" if policy.encoding is None else f"{policy.encoding.name}-encoded "
         raise ValueError(
-            f"--policy {policy.name!r}: trained for {trained}observations of size {model_shape[0]}, but this env has "
-            f"{env.n_uavs} UAVs, {env.n_targets} targets and {env.n_threats} threats (observations of size "
-            f"{env_shape[0]})"
+            f"--policy {spec!r}: trained for {trained}{encoded}observations of size {model_shape[0]}, but this env "
+            f"has {env.n_uavs} UAVs, {env.n_targets} targets and {env.n_threats} threats ({encoded}observations of "
+            f"size {env_shape[0]})"
         )
+    if getattr(model, "safety_filter", False):
+        return _import("stapp_sb3.safety:SafetyFilter").for_env(policy, env)
     return policy

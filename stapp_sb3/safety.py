@@ -9,11 +9,18 @@ and R the contact distance (r_U + r_D, or 2 r_U), the command v must satisfy
 (for UAV pairs each UAV takes half of the gap, c / 2, since the other filters too). Violated constraints are removed
 by projection, all at once and repeated a few sweeps (Jacobi iterations); inactive constraints (v . n <= c) change
 nothing, so away from obstacles the policy's action passes through untouched.
+
+``SafetyFilter`` wraps a policy (``stapp evaluate --policy NAME+shield``); ``ShieldedActions`` puts the same filter
+inside a parallel env, so that a policy can be trained with it in the loop (``stapp train --shield``): the critic
+then learns the values of commands as the filter executes them.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from stapp_sb3.policy import Policy
 
@@ -23,7 +30,7 @@ SWEEPS = 3
 class SafetyFilter:
     """Wraps ``policy``; ``act`` returns the filtered actions (n_uavs, 2) in [-1, 1]^2 with norm <= 1.
 
-    :param policy: the policy whose actions are filtered
+    :param policy: the policy whose actions are filtered (None: only ``filter`` is used)
     :param n_uavs, n_targets, n_threats: the observation layout (``stapp_sb3.envs.mutapp`` card)
     :param sizes: radii ``{"agent", "target", "threat"}``
     :param max_speed: the env's speed limit (action 1 = max_speed)
@@ -33,7 +40,7 @@ class SafetyFilter:
 
     def __init__(
         self,
-        policy: Policy,
+        policy: Policy | None,
         n_uavs: int,
         n_targets: int,
         n_threats: int,
@@ -43,7 +50,7 @@ class SafetyFilter:
         margin: float = 0.01,
     ) -> None:
         self.policy = policy
-        self.name = f"{policy.name}+shield"
+        self.name = "shield" if policy is None else f"{policy.name}+shield"
         self.max_speed = max_speed
         self.dt = dt
         start = 4 + 2 * n_targets
@@ -55,14 +62,23 @@ class SafetyFilter:
         self._share = np.array([0.5] * (n_uavs - 1) + [1.0] * n_threats)
 
     @classmethod
-    def for_env(cls, policy: Policy, env: object, margin: float = 0.01) -> SafetyFilter:
+    def for_env(cls, policy: Policy | None, env: object, margin: float = 0.01) -> SafetyFilter:
         return cls(policy, env.n_uavs, env.n_targets, env.n_threats, env.sizes, env.max_speed, env.dt, margin)  # type: ignore[attr-defined]
 
     def reset(self) -> None:
-        self.policy.reset()
+        if self.policy is not None:
+            self.policy.reset()
 
     def act(self, observations: np.ndarray) -> np.ndarray:
-        actions = np.asarray(self.policy.act(observations), dtype=np.float64)
+        if self.policy is None:
+            raise TypeError(
+                "SafetyFilter without a policy has no actions of its own: call filter(observations, actions)"
+            )
+        return self.filter(observations, self.policy.act(observations))
+
+    def filter(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``actions`` (n_uavs, 2) made safe for the UAVs whose observations are ``observations``."""
+        actions = np.asarray(actions, dtype=np.float64)
         n_uavs = observations.shape[0]
         # (n_uavs, n_constraints, 2): vectors from each UAV to the other UAVs, then to the threats
         towards = np.concatenate(
@@ -84,3 +100,28 @@ class SafetyFilter:
         speed = np.hypot(velocity[:, 0], velocity[:, 1])
         velocity *= np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))[:, None]
         return (velocity / self.max_speed).astype(np.float32)
+
+
+class ShieldedActions(BaseParallelWrapper):
+    """A parallel env that passes every action dict through ``SafetyFilter.filter`` before the wrapped env steps,
+    from the observations the UAVs last received. Wrap the MUTAPP env itself (the filter reads its observation
+    layout), under any observation encoding."""
+
+    def __init__(self, env: Any, margin: float = 0.01) -> None:
+        super().__init__(env)
+        self.shield = SafetyFilter.for_env(None, env.unwrapped, margin)
+        self._observations: dict[str, np.ndarray] = {}
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        self._observations, infos = self.env.reset(seed=seed, options=options)
+        return self._observations, infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        agents = [agent for agent in self.env.agents if agent in actions]
+        if len(agents) == len(self.env.agents):  # else the env's own checks name what is missing
+            rows = np.stack([np.asarray(actions[agent], dtype=np.float32) for agent in agents])
+            if rows.shape == (len(agents), 2) and np.isfinite(rows).all():
+                observations = np.stack([self._observations[agent] for agent in agents])
+                actions = dict(zip(agents, self.shield.filter(observations, rows)))
+        self._observations, *rest = self.env.step(actions)
+        return (self._observations, *rest)  # type: ignore[return-value]

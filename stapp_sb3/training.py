@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch as th
 from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -27,6 +28,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv
 
 from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, save_yaml
+from stapp_sb3.envs.encoding import ENCODINGS
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios, write_json_atomic
 from stapp_sb3.vec import make_vec_env
@@ -65,6 +67,10 @@ class TrainConfig:
     dt: float = option(0.1, "time step")
     action_noise: float = option(0.0, "std of the Gaussian noise on UAV moves (a training option of the env)")
     reward_mode: str = option("mixed", "per-UAV penalties (mixed) or their sum for all (global)", ("mixed", "global"))
+    observation_encoding: str = option(
+        "spec", "what the networks read: the env's observations (spec) or the assignment encoding", ENCODINGS
+    )
+    shield: bool = option(False, "train with the safety filter in the loop (the model then always flies behind it)")
     # Vectorization
     n_envs: int = option(8, "copies of the env in the VecEnv")
     num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
@@ -87,6 +93,9 @@ class TrainConfig:
     share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
     share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
+    torch_threads: int = option(
+        1, "torch CPU threads (0: torch's default, one per core; 2 x 128 networks run fastest on one)"
+    )
     # Evaluation, checkpoints, logging
     eval_freq: int = option(50_000, "timesteps between evaluations (0: none)")
     eval_scenarios: str | None = option(None, "stapp-scenarios/1 file for evaluation (None: a generated set)")
@@ -117,7 +126,15 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
-        for name in ("num_cpus", "learning_starts", "eval_freq", "checkpoint_freq", "mcap_every", "mcap_episodes"):
+        for name in (
+            "num_cpus",
+            "torch_threads",
+            "learning_starts",
+            "eval_freq",
+            "checkpoint_freq",
+            "mcap_every",
+            "mcap_episodes",
+        ):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         for name in ("learning_rate", "tau", "gamma"):
@@ -184,19 +201,22 @@ def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip,
     )
-    algorithm = algorithm_class(config.algo)
-    if config.algo == "td3":
-        return algorithm("MlpPolicy", env, **common, **smoothing)
-    if config.algo == "ddpg":
-        return algorithm("MlpPolicy", env, **common)
     multi_agent: dict[str, Any] = dict(
         critic_learning_rate=config.critic_learning_rate,
         share_actor=config.share_actor,
         share_critic=config.share_critic,
     )
-    if config.algo == "matd3":
-        return algorithm("MlpPolicy", env, **common, **smoothing, **multi_agent)
-    return algorithm("MlpPolicy", env, **common, **multi_agent)
+    keywords = {
+        "td3": {**common, **smoothing},
+        "ddpg": common,
+        "matd3": {**common, **smoothing, **multi_agent},
+        "maddpg": {**common, **multi_agent},
+    }[config.algo]
+    model = algorithm_class(config.algo)("MlpPolicy", env, **keywords)
+    # Saved with the model (SB3 keeps instance attributes in its zip), read back by stapp_sb3.policy.model_policy.
+    model.observation_encoding = config.observation_encoding  # type: ignore[attr-defined]
+    model.safety_filter = config.shield  # type: ignore[attr-defined]
+    return model
 
 
 def evaluation_layouts(config: TrainConfig) -> list[Layout]:
@@ -236,6 +256,7 @@ class ScenarioEvalCallback(BaseCallback):
         self.mcap_episodes = mcap_episodes
         self.layouts = layouts
         self.env_kwargs = dict(env_kwargs, action_noise=0.0)
+        self._env = raw_env(**self.env_kwargs)  # the layout that the model's observation encoding reads
         self.eval_freq = eval_freq
         self.run_dir = run_dir
         self.best_score: tuple[float, float] | None = None
@@ -264,9 +285,9 @@ class ScenarioEvalCallback(BaseCallback):
 
     def evaluate_now(self) -> dict[str, float]:
         from stapp_sb3.evaluation import evaluate
-        from stapp_sb3.policy import ModelPolicy
+        from stapp_sb3.policy import model_policy
 
-        result = evaluate(ModelPolicy(self.model, "training"), self.layouts, self.env_kwargs)
+        result = evaluate(model_policy(self.model, "training", self._env), self.layouts, self.env_kwargs)
         summary = result.summary
         metrics = {
             "tcr": summary["tcr"],
@@ -422,10 +443,14 @@ def train(
     Ctrl-C saves a checkpoint and returns with ``interrupted=True``.
     """
     config.validate()
+    if config.torch_threads:
+        th.set_num_threads(config.torch_threads)
     layouts = evaluation_layouts(config) if config.eval_freq else []
     run_dir = Path(run_dir) if run_dir is not None else new_run_dir(config)
     run_dir.mkdir(parents=True, exist_ok=True)
-    env = make_vec_env(config.n_envs, config.num_cpus, config.seed, **config.env_kwargs)
+    env = make_vec_env(
+        config.n_envs, config.num_cpus, config.seed, config.observation_encoding, config.shield, **config.env_kwargs
+    )
     if resume:
         checkpoint = latest_checkpoint(run_dir)
         model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device)
@@ -446,7 +471,13 @@ def train(
     model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
 
     evaluation = ScenarioEvalCallback(
-        layouts, config.env_kwargs, config.eval_freq, run_dir, on_evaluation, config.mcap_every, config.mcap_episodes
+        layouts,
+        config.env_kwargs,
+        config.eval_freq,
+        run_dir,
+        on_evaluation,
+        config.mcap_every,
+        config.mcap_episodes,
     )
     if resume and (run_dir / "evaluations.json").exists():
         evaluation.continue_from(json.loads((run_dir / "evaluations.json").read_text()))

@@ -36,7 +36,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 from supersuit.vector import MarkovVectorEnv
 
+from stapp_sb3.envs.encoding import EncodedObservations, make_encoding
 from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.safety import ShieldedActions
 
 
 @dataclass
@@ -52,7 +54,7 @@ class _SubEnvCall:
 class _AddressableMarkovVectorEnv(MarkovVectorEnv):
     """SuperSuit's one-env-to-rows converter that also answers ``_SubEnvCall`` instructions."""
 
-    def __init__(self, par_env: raw_env) -> None:
+    def __init__(self, par_env: Any) -> None:
         super().__init__(par_env)
         self._token: str | None = None
 
@@ -67,17 +69,18 @@ class _AddressableMarkovVectorEnv(MarkovVectorEnv):
         if self._token not in call.per_token:
             return [None]
         argument = call.per_token[self._token]
+        env = self.par_env.unwrapped  # the MUTAPP env under any observation encoding
         if call.kind == "seed":
-            self.par_env.np_random, self.par_env.np_random_seed = seeding.np_random(argument)
+            env.np_random, env.np_random_seed = seeding.np_random(argument)
             return [argument]
         if call.kind == "get_attr":
-            return [getattr(self.par_env, call.name)]
+            return [getattr(env, call.name)]
         if call.kind == "set_attr":
-            setattr(self.par_env, call.name, argument)
+            setattr(env, call.name, argument)
             return [None]
         if call.kind == "env_method":
             args, kwargs = argument
-            return [getattr(self.par_env, call.name)(*args, **kwargs)]
+            return [getattr(env, call.name)(*args, **kwargs)]
         raise ValueError(f"unknown sub-env instruction {call.kind!r}")
 
 
@@ -155,12 +158,21 @@ class SubEnvVecEnv(VecEnvWrapper):
         return [False] * len(list(self._get_indices(indices)))
 
 
-def make_vec_env(n_envs: int = 8, num_cpus: int = 0, seed: int | None = None, **env_kwargs: Any) -> VecEnv:
+def make_vec_env(
+    n_envs: int = 8,
+    num_cpus: int = 0,
+    seed: int | None = None,
+    observation_encoding: str = "spec",
+    shield: bool = False,
+    **env_kwargs: Any,
+) -> VecEnv:
     """SB3 ``VecEnv`` of ``n_envs`` MUTAPP envs, ``n_envs * n_uavs`` rows (row ``k * n_uavs + i`` = sub-env k, UAV i).
 
     :param n_envs: copies of the PettingZoo env
     :param num_cpus: worker processes (0: all in this process)
     :param seed: sub-env k is seeded with ``seed + k`` at the first reset (None: unseeded)
+    :param observation_encoding: "spec" (the env's observations) or "assignment" (``stapp_sb3.envs.encoding``)
+    :param shield: pass the actions through the safety filter before each step (``stapp_sb3.safety.ShieldedActions``)
     :param env_kwargs: keywords of ``mutapp_v0.parallel_env`` (validated there)
     """
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -168,8 +180,12 @@ def make_vec_env(n_envs: int = 8, num_cpus: int = 0, seed: int | None = None, **
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 0:
         raise ValueError(f"num_cpus: expected an integer >= 0, got {num_cpus!r}")
     env = raw_env(**env_kwargs)
+    encoding = make_encoding(observation_encoding, env)
+    par_env = ShieldedActions(env) if shield else env
+    if encoding is not None:
+        par_env = EncodedObservations(par_env, encoding)
     stacked = supersuit.concat_vec_envs_v1(
-        _AddressableMarkovVectorEnv(env), n_envs, num_cpus=num_cpus, base_class="stable_baselines3"
+        _AddressableMarkovVectorEnv(par_env), n_envs, num_cpus=num_cpus, base_class="stable_baselines3"
     )
     vec_env = SubEnvVecEnv(stacked, n_envs, env.n_uavs)
     if seed is not None:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pettingzoo.test import parallel_api_test
 
 from stapp_sb3 import mutapp_v0
 from stapp_sb3.envs import load_scenarios
 from stapp_sb3.policy import RandomPolicy, load_policy
 from stapp_sb3.rollout import run_episode
-from stapp_sb3.safety import SafetyFilter
+from stapp_sb3.safety import SafetyFilter, ShieldedActions
 
 
 class TowardsFirstThreat:
@@ -73,3 +74,27 @@ def test_shield_suffix_in_policy_specs():
     assert isinstance(policy, SafetyFilter) and policy.name == "random+shield"
     with pytest.raises(ValueError, match="no such model file"):
         load_policy("nothing-here.zip+shield", env)
+
+
+def test_shielded_env_executes_what_the_filtered_policy_would():
+    threat_column = 4 + 2 * 5 + 2 * 4
+    policy = TowardsFirstThreat(threat_column)
+    env = mutapp_v0.parallel_env(n_uavs=5, n_threats=4)
+    expected = run_episode(env, SafetyFilter.for_env(policy, env), seed=3)
+    shielded_env = ShieldedActions(mutapp_v0.parallel_env(n_uavs=5, n_threats=4))
+    parallel_api_test(ShieldedActions(mutapp_v0.parallel_env()), num_cycles=60)
+    observations, _ = shielded_env.reset(seed=3)
+    positions = [shielded_env.unwrapped.uav_positions.copy()]
+    while shielded_env.agents:
+        actions = policy.act(np.stack([observations[agent] for agent in shielded_env.agents]))
+        observations, *_ = shielded_env.step(dict(zip(shielded_env.agents, actions)))
+        positions.append(shielded_env.unwrapped.uav_positions.copy())
+    np.testing.assert_allclose(np.stack(positions), expected.agents, atol=1e-6)
+    assert expected.agent_threat_collisions.sum() == 0
+
+
+def test_shielded_env_keeps_the_env_errors():
+    env = ShieldedActions(mutapp_v0.parallel_env())
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="uav_0"):
+        env.step({"uav_0": np.array([np.nan, 0.0]), "uav_1": np.zeros(2), "uav_2": np.zeros(2)})

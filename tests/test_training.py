@@ -9,8 +9,12 @@ import pytest
 import yaml
 from stable_baselines3 import TD3
 
+from stapp_sb3 import mutapp_v0
 from stapp_sb3.cli import main
 from stapp_sb3.config import config_from_dict
+from stapp_sb3.envs.encoding import AssignmentEncoding
+from stapp_sb3.policy import load_policy
+from stapp_sb3.safety import SafetyFilter
 from stapp_sb3.training import TrainConfig, latest_checkpoint, load_train_config, train
 from stapp_sb3.vec import make_vec_env
 
@@ -49,6 +53,35 @@ def test_tiny_run_writes_the_run_folder(tmp_path, algo):
     assert set(result.eval_history[0]) >= {"tcr", "cpbaa", "cpbat", "mean_reward"}
     assert "eval/tcr" in (run_dir / "progress.csv").read_text().splitlines()[0]
     assert load_train_config(run_dir / "config.yaml") == tiny_config(tmp_path, algo=algo)
+
+
+@pytest.mark.parametrize("algo", ["td3", "matd3"])
+def test_a_model_trained_on_the_assignment_encoding_keeps_it(tmp_path, algo):
+    result = train(tiny_config(tmp_path, algo=algo, observation_encoding="assignment", n_uavs=4, n_threats=1))
+    env = mutapp_v0.raw_env(n_uavs=4, n_threats=1)
+    policy = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", env)
+    assert isinstance(policy.encoding, AssignmentEncoding)
+    observations, _ = env.reset(seed=2)
+    rows = np.stack(list(observations.values()))
+    expected, _ = result.model.predict(AssignmentEncoding.for_env(env).encode(rows), deterministic=True)
+    np.testing.assert_allclose(policy.act(rows), expected, atol=1e-6)
+    other_world = mutapp_v0.raw_env(n_uavs=3, n_threats=2)
+    if algo == "matd3":  # one one-hot UAV index per UAV: bound to its number of UAVs
+        with pytest.raises(ValueError, match="4 UAVs, assignment-encoded observations of size 25, but this env has 3"):
+            load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", other_world)
+    else:  # the encoding's size does not depend on N: a parameter-shared TD3 flies any number of UAVs
+        observations, _ = other_world.reset(seed=2)
+        actions = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", other_world).act(
+            np.stack(list(observations.values()))
+        )
+        assert actions.shape == (3, 2)
+
+
+def test_a_model_trained_behind_the_shield_flies_behind_it(tmp_path):
+    result = train(tiny_config(tmp_path, algo="matd3", shield=True))
+    policy = load_policy(f"matd3:{result.run_dir / 'best_model.zip'}", mutapp_v0.raw_env())
+    assert isinstance(policy, SafetyFilter) and policy.policy.name.endswith("best_model.zip")
+    assert result.eval_history and all(entry["cpbat"] == 0 for entry in result.eval_history)
 
 
 def test_default_logging_writes_tensorboard_events(tmp_path, capsys):
