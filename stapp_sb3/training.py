@@ -68,7 +68,7 @@ class TrainConfig:
     action_noise: float = option(0.0, "std of the Gaussian noise on UAV moves (a training option of the env)")
     reward_mode: str = option("mixed", "per-UAV penalties (mixed) or their sum for all (global)", ("mixed", "global"))
     observation_encoding: str = option(
-        "spec", "what the networks read: the env's observations (spec) or the assignment encoding", ENCODINGS
+        "assignment", "what the networks read: the assignment encoding or the env's own observations (spec)", ENCODINGS
     )
     shield: bool = option(False, "train with the safety filter in the loop (the model then always flies behind it)")
     # Vectorization
@@ -454,6 +454,12 @@ def train(
     if resume:
         checkpoint = latest_checkpoint(run_dir)
         model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device)
+        trained_on = getattr(model, "observation_encoding", "spec")
+        if trained_on != config.observation_encoding:
+            raise ValueError(
+                f"observation_encoding: {checkpoint} was trained on {trained_on!r}, not {config.observation_encoding!r}"
+            )
+        model.safety_filter = config.shield  # type: ignore[attr-defined]  # a resumed run may go on behind the filter
         buffer = run_dir / "checkpoints" / "replay_buffer.pkl"
         if buffer.exists() and config.save_replay_buffer:
             model.load_replay_buffer(buffer)  # type: ignore[attr-defined]

@@ -68,13 +68,14 @@ class AssignmentEncoding:
         targets = observations[:, self._targets].reshape(m, 1, self.n_targets, 2)
         others = observations[:, self._entities][:, : 2 * (self.n_uavs - 1)].reshape(m, -1, 2)
         uavs = np.concatenate([np.zeros((m, 1, 2), np.float32), others], axis=1)  # row 0 = me
-        cost = np.linalg.norm(uavs[:, :, None, :] - targets, axis=-1)  # (M, N_U, N_T)
-        assigned = np.full(m, -1)
+        offsets = uavs[:, :, None, :] - targets
+        cost = np.sqrt(np.einsum("mutj,mutj->mut", offsets, offsets))  # (M, N_U, N_T) distances
+        assigned = [-1] * m
         for row in range(m):
             uav_rows, target_cols = linear_sum_assignment(cost[row])
             if uav_rows[0] == 0:  # rows come back sorted: UAV 0 (me) is first if it got a target
-                assigned[row] = target_cols[0]
-        return assigned
+                assigned[row] = int(target_cols[0])
+        return np.array(assigned)
 
     def encode(self, observations: np.ndarray) -> np.ndarray:
         observations = np.asarray(observations, dtype=np.float32)
@@ -84,18 +85,20 @@ class AssignmentEncoding:
                 f"targets and {self.n_threats} threats, got {observations.shape}"
             )
         m = observations.shape[0]
-        encoded = np.tile(self._template, (m, 1))
+        encoded = np.empty((m, self.size), np.float32)
+        encoded[:] = self._template
         encoded[:, :4] = observations[:, :4]
         assigned = self.assigned_targets(observations)
         has_target = assigned >= 0
         targets = observations[:, self._targets].reshape(m, self.n_targets, 2)
-        encoded[:, 4:6] = targets[np.arange(m), np.maximum(assigned, 0)] * has_target[:, None]
+        rows = np.arange(m)
+        encoded[:, 4:6] = targets[rows, np.maximum(assigned, 0)] * has_target[:, None]
         encoded[:, 6] = has_target
         relative = observations[:, self._entities].reshape(m, -1, 2)  # (M, N_U - 1 + N_D, 2): UAVs, then threats
         squared = np.einsum("mkj,mkj->mk", relative, relative)
         others = np.argsort(squared[:, : self._n_others], axis=1)[:, : self._kept_others]
         threats = self._n_others + np.argsort(squared[:, self._n_others :], axis=1)[:, : self._kept_threats]
-        nearest = np.take_along_axis(relative, np.concatenate([others, threats], axis=1)[..., None], axis=1)
+        nearest = relative[rows[:, None], np.concatenate([others, threats], axis=1)]
         encoded[:, self._xy_columns] = nearest.reshape(m, -1)  # (M, kept UAVs + kept threats, 2) flattened
         return encoded
 

@@ -2,7 +2,8 @@
 
 Copies ``RUN_DIR/best_model.zip`` (or ``--model``) to ``stapp_sb3/pretrained/NAME.zip`` and writes the manifest
 entry from the run folder: the ``stapp train`` command that reproduces it (the config's differences from the
-defaults), seed, algorithm, wall time, timesteps and git revision.
+defaults), seed, algorithm, wall time, timesteps and git revision. ``--safety-filter`` ships a model trained
+without the filter so that it flies behind it (``model.safety_filter = True``; the manifest says so).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import shutil
 from pathlib import Path
 
 from stapp_sb3.envs.scenario import write_json_atomic
+from stapp_sb3.policy import algorithm_of
 from stapp_sb3.pretrained import MANIFEST, PRETRAINED_DIR, manifest
 from stapp_sb3.training import TrainConfig, load_train_config
 
@@ -39,11 +41,14 @@ def train_command(config: TrainConfig) -> str:
     return shlex.join(words)
 
 
-def ship(run_dir: Path, name: str, model_file: str = "best_model.zip") -> dict:
+def ship(
+    run_dir: Path, name: str, model_file: str = "best_model.zip", safety_filter: bool = False, notes: str = ""
+) -> dict:
     source = run_dir / model_file
     if not source.is_file():
         raise ValueError(f"{source}: no such model file")
     config = load_train_config(run_dir / "config.yaml")
+    model = algorithm_of(source).load(source, device="cpu")
     info = json.loads((run_dir / "run_info.json").read_text())
     entry = {
         "file": f"{name}.zip",
@@ -56,8 +61,16 @@ def ship(run_dir: Path, name: str, model_file: str = "best_model.zip") -> dict:
         "wall_seconds": round(info.get("wall_seconds", 0.0), 1),
         "git_revision": info.get("git_revision"),
         "stapp_sb3": info.get("stapp_sb3"),
+        "observation_encoding": getattr(model, "observation_encoding", "spec"),
+        "safety_filter": "trained behind it" if config.shield else ("added at shipping" if safety_filter else "none"),
     }
-    shutil.copyfile(source, PRETRAINED_DIR / entry["file"])
+    if notes:
+        entry["notes"] = notes
+    if safety_filter and not config.shield:
+        model.safety_filter = True
+        model.save(PRETRAINED_DIR / entry["file"])
+    else:
+        shutil.copyfile(source, PRETRAINED_DIR / entry["file"])
     write_json_atomic(MANIFEST, {**manifest(), name: entry})
     return entry
 
@@ -67,8 +80,10 @@ def main() -> None:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("name")
     parser.add_argument("--model", default="best_model.zip", help="model file of the run folder to ship")
+    parser.add_argument("--safety-filter", action="store_true", help="ship it to fly behind the safety filter")
+    parser.add_argument("--notes", default="", help="free text for the manifest entry")
     args = parser.parse_args()
-    print(json.dumps(ship(args.run_dir, args.name, args.model), indent=1))
+    print(json.dumps(ship(args.run_dir, args.name, args.model, args.safety_filter, args.notes), indent=1))
 
 
 if __name__ == "__main__":
