@@ -116,8 +116,10 @@ def test_fewer_targets_than_uavs_complete_with_spare_uavs():
 def _reference_terms(uavs, targets, threats, sigma, r_u=0.05, r_t=0.10, r_d=0.15):
     """The spec's formulas written out pair by pair, to check the vectorized form against."""
     r1 = -sum(min(math.dist(u, t) for u in uavs) for t in targets)
-    r2 = [-sum(max(0.0, 2 * r_u + sigma - math.dist(u, v)) for j, v in enumerate(uavs) if j != i)
-          for i, u in enumerate(uavs)]
+    r2 = [
+        -sum(max(0.0, 2 * r_u + sigma - math.dist(u, v)) for j, v in enumerate(uavs) if j != i)
+        for i, u in enumerate(uavs)
+    ]
     r3 = [-sum(max(0.0, r_u + r_d + sigma - math.dist(u, d)) for d in threats) for u in uavs]
     uav_hits = [sum(math.dist(u, v) < 2 * r_u for j, v in enumerate(uavs) if j != i) for i, u in enumerate(uavs)]
     threat_hits = [sum(math.dist(u, d) < r_u + r_d for d in threats) for u in uavs]
@@ -145,3 +147,36 @@ def test_vectorized_terms_match_the_pairwise_formulas(sigma):
 def test_step_rules_reject_a_negative_sigma():
     with pytest.raises(ValueError, match="sigma"):
         StepRules(3, 3, 2, sigma=-0.1)
+
+
+def test_coverage_names_the_nearest_coverer_and_the_lowest_index_on_a_tie():
+    # Target 0: UAV 1 (0.05) is nearer than UAV 0 (0.08). Target 1: UAVs 2 and 3 both at 0.0625. Target 2: nobody.
+    uavs = [[0.08, 0.0], [-0.05, 0.0], [0.5, 0.5625], [0.5, 0.4375]]
+    terms = _terms(uavs, [[0.0, 0.0], [0.5, 0.5], [-0.5, -0.5]], [], sigma=0.1)
+    np.testing.assert_array_equal(terms.covered_by, [1, 2, -1])
+    assert not terms.task_complete
+
+
+def test_coverage_matches_assign_coverage_on_random_layouts():
+    rng = np.random.default_rng(2)
+    completions = 0
+    for _ in range(300):
+        # A box this small covers some targets most of the time, and all of them one time in five.
+        uavs, targets = rng.uniform(-0.2, 0.2, (4, 2)), rng.uniform(-0.2, 0.2, (3, 2))
+        terms = _terms(uavs, targets, [], sigma=0.1)
+        uav_to_target = pair_distances(uavs, targets)
+        covered_by, complete = assign_coverage(uav_to_target < 0.1, uav_to_target)
+        np.testing.assert_array_equal(terms.covered_by, covered_by)
+        assert terms.task_complete == complete
+        completions += complete
+    assert completions > 10
+
+
+def test_step_rules_columns_skip_the_own_uav():
+    # Row i: [targets, the other UAVs, threats]. UAV 0 is 0.15 from UAV 1 (inside the ring 0.2) and far from UAV 2.
+    rules = StepRules(3, 1, 1, sigma=0.1)
+    distances = np.array([[1.0, 0.15, 0.9, 1.0], [1.0, 0.15, 0.8, 1.0], [1.0, 0.9, 0.8, 1.0]])
+    terms = rules.terms(distances)
+    np.testing.assert_allclose(terms.r2, [-0.05, -0.05, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(terms.r3, [0.0, 0.0, 0.0])
+    assert terms.r1 == -1.0

@@ -396,6 +396,52 @@ def test_invalid_actions(actions, match):
 
 
 @pytest.mark.parametrize(
+    ("actions", "match"),
+    [
+        ({"uav_0": STILL, "uav_1": np.zeros(3)}, r"actions\['uav_1'\]: expected shape \(2,\), got \(3,\)"),
+        ({"uav_0": np.zeros((1, 2)), "uav_1": np.zeros((1, 2))}, r"actions\['uav_0'\]: expected shape \(2,\)"),
+        ({"uav_0": STILL, "uav_1": "up"}, r"actions\['uav_1'\]"),
+    ],
+)
+def test_invalid_action_names_the_agent(actions, match):
+    env = raw_env(n_uavs=2)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(actions)
+
+
+def test_state_is_entity_positions_then_velocities():
+    env = raw_env(n_uavs=2, n_targets=1, n_threats=1)
+    env.reset(options={"scenario": make_scenario([[0.1, 0.2], [-0.3, 0.4]], [[0.5, -0.5]], [[0.0, 0.0]])})
+    env.step({"uav_0": np.array([0.6, 0.0]), "uav_1": STILL})
+    state = env.state()
+    assert state.dtype == np.float32 and state.shape == env.state_space.shape
+    # [target, UAV 0 (moved by 0.06), UAV 1, threat], then the velocities of UAV 0 and UAV 1.
+    np.testing.assert_allclose(state, [0.5, -0.5, 0.16, 0.2, -0.3, 0.4, 0, 0, 0.6, 0, 0, 0], atol=1e-7)
+
+
+def test_later_steps_leave_kept_observations_and_infos_alone():
+    env = raw_env(n_uavs=3, max_steps=30)
+    observations, _ = env.reset(seed=3)
+    kept = [observations]
+    copies = [{agent: observation.copy() for agent, observation in observations.items()}]
+    kept_covered, copied_covered = [], []
+    action_rng = np.random.default_rng(0)
+    while env.agents:
+        actions = {agent: action_rng.uniform(-1, 1, 2).astype(np.float32) for agent in env.agents}
+        observations, _, _, _, infos = env.step(actions)
+        kept.append(observations)
+        copies.append({agent: observation.copy() for agent, observation in observations.items()})
+        kept_covered.append(infos["uav_0"]["covered_by"])
+        copied_covered.append(infos["uav_0"]["covered_by"].copy())
+    for observations, copied in zip(kept, copies):
+        for agent in observations:
+            np.testing.assert_array_equal(observations[agent], copied[agent])
+    for covered_by, copied in zip(kept_covered, copied_covered):
+        np.testing.assert_array_equal(covered_by, copied)
+
+
+@pytest.mark.parametrize(
     ("change", "match"),
     [
         ({"agents": [[0.0, 0.0], [0.5, 0.5], [-0.5, 0.5], [0.1, 0.1]]}, r"options\['scenario'\]\.agents: 4 entries"),
@@ -411,8 +457,9 @@ def test_invalid_actions(actions, match):
 )
 def test_malformed_reset_scenario(change, match):
     env = raw_env()
-    scenario = make_scenario([[0.0, 0.0], [0.5, 0.5], [-0.5, 0.5]], [[0.9, 0.9], [-0.9, 0.9], [0.9, -0.9]],
-                             [[0.0, 0.5], [0.5, 0.0]])
+    scenario = make_scenario(
+        [[0.0, 0.0], [0.5, 0.5], [-0.5, 0.5]], [[0.9, 0.9], [-0.9, 0.9], [0.9, -0.9]], [[0.0, 0.5], [0.5, 0.0]]
+    )
     with pytest.raises(ValueError, match=match):
         env.reset(options={"scenario": {**scenario, **change}})
 

@@ -1,12 +1,13 @@
 """The maths of the MUTAPP task: kinematics, reward terms, collisions, coverage and completion.
 
-Pure numpy functions over arrays of positions, vectorized over entities. This module is the one owner of these
+Functions over numpy arrays of positions and distances, without state. This module is the one owner of these
 quantities (``../shared/spec/mutapp.md``): the environment reports them through ``infos``, and evaluation, training
 callbacks and MCAP logging read them from there.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -20,15 +21,16 @@ THREAT_RADIUS = 0.15
 WORLD_HALF_WIDTH = 1.0
 
 
-def cap_speed(actions: np.ndarray, max_speed: float) -> np.ndarray:
+def cap_speed(actions: np.ndarray, max_speed: float, out: np.ndarray | None = None) -> np.ndarray:
     """Velocity commands of paper eq. 6: ``v = max_speed * a``, scaled down so that ``|v| <= max_speed``.
 
     :param actions: (n_uavs, 2) actions
+    :param out: (n_uavs, 2) float64 array to write the velocities into (a new one if None)
     :return: (n_uavs, 2) velocities
     """
     # v = max_speed * a / max(1, |a|): the same as scaling max_speed * a down to norm max_speed.
     norm = np.hypot(actions[:, 0], actions[:, 1])
-    return actions * (max_speed / np.maximum(1.0, norm))[:, None]
+    return np.multiply(actions, (max_speed / np.maximum(1.0, norm))[:, None], out=out)
 
 
 def move_targets(positions: np.ndarray, velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -56,26 +58,32 @@ def pair_distances(from_positions: np.ndarray, to_positions: np.ndarray) -> np.n
 class StepTerms(NamedTuple):
     """Everything the spec defines on the positions of one step.
 
-    ``r1`` is shared by all UAVs; ``r2``, ``r3``, the collision counts are per UAV (n_uavs,);
+    ``r1`` is shared by all UAVs; ``r2``, ``r3`` and the collision counts are lists with one entry per UAV;
     ``covered_by[j]`` is the UAV covering target j (-1 if none), from a one-to-one assignment when one exists.
     """
 
     r1: float
-    r2: np.ndarray
-    r3: np.ndarray
-    uav_collisions: np.ndarray
-    threat_collisions: np.ndarray
+    r2: list[float]
+    r3: list[float]
+    uav_collisions: list[int]
+    threat_collisions: list[int]
     agent_agent_collisions: int
     agent_threat_collisions: int
     covered_by: np.ndarray
     task_complete: bool
 
 
+# Column kinds of a StepRules distance matrix.
+_TARGET, _UAV, _THREAT = 0, 1, 2
+
+
 class StepRules:
     """The spec's distance thresholds laid over the columns of a UAV-to-entity distance matrix.
 
-    Columns are the stacked entities ``[targets, UAVs, threats]``, rows the UAVs. Built once per configuration,
-    so that a step costs a handful of whole-matrix operations.
+    Row i holds UAV i's distances to ``[targets, the other UAVs (in index order, skipping i), threats]``, the order
+    of the observation. Built once per configuration. A step compares the whole matrix with the thresholds once,
+    then visits in Python only the few pairs closer than a threshold (most steps have none): at the task's sizes
+    that is cheaper than whole-matrix numpy for each term, whose calls cost more than their arithmetic.
     """
 
     def __init__(
@@ -92,63 +100,66 @@ class StepRules:
             raise ValueError(f"sigma: expected a non-negative number, got {sigma!r}")
         if n_targets < 1:
             raise ValueError(f"n_targets: expected at least one target, got {n_targets}")
+        self.n_uavs = n_uavs
         self.n_targets = n_targets
         self.target_radius = target_radius
-        n_entities = n_targets + n_uavs + n_threats
-        uav_columns = slice(n_targets, n_targets + n_uavs)
-        threat_columns = slice(n_targets + n_uavs, n_entities)
-        own_column = (np.arange(n_uavs), n_targets + np.arange(n_uavs))
-        # (n_uavs, n_entities) outer radius of each critical ring and each real-collision distance. -inf marks
-        # a pair that never counts (targets, and each UAV's own column): d - (-inf) = inf, and d < -inf is False.
-        self.rings = np.full((n_uavs, n_entities), -np.inf)
-        self.rings[:, uav_columns] = 2 * uav_radius + sigma
-        self.rings[:, threat_columns] = uav_radius + threat_radius + sigma
-        self.rings[own_column] = -np.inf
-        self.contact_distances = np.full((n_uavs, n_entities), -np.inf)
-        self.contact_distances[:, uav_columns] = 2 * uav_radius
-        self.contact_distances[:, threat_columns] = uav_radius + threat_radius
-        self.contact_distances[own_column] = -np.inf
-        # The rings, plus the target radius on the target columns: no distance below these means a step with no
-        # penalty, no collision and no coverage, the common case.
-        self.attention = self.rings.copy()
-        self.attention[:, :n_targets] = target_radius
-        # (n_entities, 2) column selector: a product with it sums the UAV columns and the threat columns at once.
-        self.by_kind = np.zeros((n_entities, 2), dtype=np.int64)
-        self.by_kind[uav_columns, 0] = 1
-        self.by_kind[threat_columns, 1] = 1
+        # Per kind: the distance below which a pair matters (the target radius for coverage, the outer radius of
+        # the critical ring otherwise) and the real-collision distance (eq. 5; none for targets).
+        attention = {_TARGET: target_radius, _UAV: 2 * uav_radius + sigma, _THREAT: uav_radius + threat_radius + sigma}
+        contact = {_TARGET: -math.inf, _UAV: 2 * uav_radius, _THREAT: uav_radius + threat_radius}
+        kinds = [_TARGET] * n_targets + [_UAV] * (n_uavs - 1) + [_THREAT] * n_threats
+        self.columns = [(kind, attention[kind], contact[kind]) for kind in kinds]
+        self.n_columns = len(kinds)
+        # (n_uavs, n_columns) thresholds, the same on every row (a whole matrix compares faster than a broadcast
+        # row). As sigma >= 0, real collisions lie inside them.
+        self.attention = np.tile([attention[kind] for kind in kinds], (n_uavs, 1))
         self._uncovered = np.full(n_targets, -1)
 
     def terms(self, distances: np.ndarray) -> StepTerms:
         """Reward terms (paper Algorithms 1-3), real collisions (eq. 5) and completion.
 
-        :param distances: (n_uavs, n_entities) centre distances from each UAV to ``[targets, UAVs, threats]``
+        :param distances: (n_uavs, n_columns) centre distances from each UAV to ``[targets, other UAVs, threats]``
         """
-        uav_to_target = distances[:, : self.n_targets]
         # ufunc reductions are called directly: ndarray.sum/min add a Python layer that costs more than these sums.
         # Algorithm 1: r1 = -sum_j min_i d(U_i, T_j), shared by all UAVs.
-        nearest = np.minimum.reduce(uav_to_target, axis=0)
-        r1 = -float(np.add.reduce(nearest))
-        if np.count_nonzero(distances < self.attention):
-            # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij), r3_i = -sum_k max(0, r_U + r_D
-            # + sigma - d_ik), as sums of min(0, d - ring): (n_uavs, n_entities) @ (n_entities, 2) -> [r2, r3].
-            r2_r3 = np.minimum(0.0, distances - self.rings) @ self.by_kind
-            collisions = (distances < self.contact_distances) @ self.by_kind  # (n_uavs, 2): UAV-UAV, UAV-threat
-            agent_agent_collisions, agent_threat_collisions = np.add.reduce(collisions, axis=0).tolist()
+        r1 = -float(np.add.reduce(np.minimum.reduce(distances[:, : self.n_targets], axis=0)))
+        n_uavs = self.n_uavs
+        r2, r3 = [0.0] * n_uavs, [0.0] * n_uavs
+        uav_collisions, threat_collisions = [0] * n_uavs, [0] * n_uavs
+        close = (distances < self.attention).ravel().nonzero()[0]
+        if not len(close):  # nothing inside a ring nor a target: the common case
+            return StepTerms(r1, r2, r3, uav_collisions, threat_collisions, 0, 0, self._uncovered.copy(), False)
+        # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij), r3_i = -sum_k max(0, r_U + r_D
+        # + sigma - d_ik): the sums of d - ring over the pairs inside a ring. Pairs are visited row by row, so the
+        # nearest coverer of a target is the first one found at its distance (the lowest index on a tie).
+        nearest: dict[int, tuple[float, int]] = {}  # covered target -> (distance, UAV) of its nearest coverer
+        for index, distance in zip(close.tolist(), distances.ravel()[close].tolist()):
+            uav, column = divmod(index, self.n_columns)
+            kind, ring, contact = self.columns[column]
+            if kind == _TARGET:
+                if column not in nearest or distance < nearest[column][0]:
+                    nearest[column] = (distance, uav)
+            elif kind == _UAV:
+                r2[uav] += distance - ring
+                uav_collisions[uav] += int(distance < contact)
+            else:
+                r3[uav] += distance - ring
+                threat_collisions[uav] += int(distance < contact)
+        if len(nearest) == self.n_targets:  # every target has a coverer: is there a one-to-one assignment?
+            uav_to_target = distances[:, : self.n_targets]
             covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
         else:
-            # Nothing inside a ring (real collisions are inside too, as sigma >= 0) nor a target: the common case.
-            r2_r3 = np.zeros((len(distances), 2))
-            collisions = np.zeros((len(distances), 2), dtype=np.int64)
-            agent_agent_collisions = agent_threat_collisions = 0
             covered_by, task_complete = self._uncovered.copy(), False
+            for target, (_, uav) in nearest.items():
+                covered_by[target] = uav
         return StepTerms(
             r1,
-            r2_r3[:, 0],
-            r2_r3[:, 1],
-            collisions[:, 0],
-            collisions[:, 1],
-            agent_agent_collisions // 2,  # each UAV-UAV pair was counted by both UAVs
-            agent_threat_collisions,
+            r2,
+            r3,
+            uav_collisions,
+            threat_collisions,
+            sum(uav_collisions) // 2,  # each UAV-UAV pair was counted by both UAVs
+            sum(threat_collisions),
             covered_by,
             task_complete,
         )
@@ -170,16 +181,12 @@ def step_terms(
     :param uav_to_threat: (n_uavs, n_threats) centre distances
     :param sigma: critical-area width
     """
+    n_uavs = uav_to_uav.shape[0]
     rules = StepRules(
-        uav_to_uav.shape[0],
-        uav_to_target.shape[1],
-        uav_to_threat.shape[1],
-        sigma,
-        uav_radius,
-        target_radius,
-        threat_radius,
+        n_uavs, uav_to_target.shape[1], uav_to_threat.shape[1], sigma, uav_radius, target_radius, threat_radius
     )
-    return rules.terms(np.concatenate([uav_to_target, uav_to_uav, uav_to_threat], axis=1))
+    to_others = uav_to_uav[~np.eye(n_uavs, dtype=bool)].reshape(n_uavs, n_uavs - 1)
+    return rules.terms(np.concatenate([uav_to_target, to_others, uav_to_threat], axis=1))
 
 
 def assign_coverage(covers: np.ndarray, uav_to_target: np.ndarray) -> tuple[np.ndarray, bool]:

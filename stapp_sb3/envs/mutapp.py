@@ -24,7 +24,7 @@ each other and `n_threats` threat areas (radius 0.15). The UAVs decide from loca
 UAV i's action `a_i` is a velocity command (paper eq. 6): `v_i = max_speed * a_i`, scaled down so that
 `|v_i| <= max_speed` (the norm cap alone bounds the speed, so no component-wise clipping happens), then
 `p_i += v_i * dt + noise`, noise ~ N(0, action_noise^2) per axis drawn from the env's `np_random`.
-Actions of the wrong shape, a missing agent or a non-finite number raise `ValueError`.
+Actions of the wrong shape, a missing agent or a non-finite number raise `ValueError` naming the agent.
 
 ## Observation Space
 `[own velocity (2), own position (2), target positions relative to i (2 n_targets),
@@ -185,28 +185,34 @@ class raw_env(ParallelEnv, EzPickle):
         }
         n_entities = self.n_targets + self.n_uavs + self.n_threats
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(2 * n_entities + 2 * self.n_uavs,), dtype=np.float32)
-        # Entities are stacked as [targets, UAVs, threats]. Row i of the (n_uavs, n_entities, 2) offsets holds what
-        # UAV i sees; _observed indexes those offsets flattened to (n_uavs * n_entities, 2), skipping UAV i itself.
-        uav_columns = self.n_targets + np.arange(self.n_uavs)
-        seen = [
-            np.concatenate(
-                [
-                    np.arange(self.n_targets),
-                    np.delete(uav_columns, i),
-                    self.n_targets + self.n_uavs + np.arange(self.n_threats),
-                ]
-            )
-            for i in range(self.n_uavs)
-        ]
-        self._observed = (np.arange(self.n_uavs)[:, None] * n_entities + np.array(seen, dtype=np.intp)).ravel()
         radii = (self.sizes["agent"], self.sizes["target"], self.sizes["threat"])
         self._rules = StepRules(self.n_uavs, self.n_targets, self.n_threats, self.sigma, *radii)
         self._uav_slice = slice(self.n_targets, self.n_targets + self.n_uavs)
         self._threat_slice = slice(self.n_targets + self.n_uavs, n_entities)
 
+        # The whole state is one flat float64 array: the entities ([targets, UAVs, threats], x and y each), the
+        # UAV velocities, then a 0. Observation row i is _state[_minuend[i]] - _state[_subtrahend[i]]: UAV i's
+        # velocity and position minus the 0, then every other entity minus UAV i's position. One gather.
+        self._state = np.zeros(2 * n_entities + 2 * self.n_uavs + 1)
+        self._entities = self._state[: 2 * n_entities].reshape(n_entities, 2)
+        self._uavs = self._entities[self._uav_slice]
+        self._velocities = self._state[2 * n_entities : -1].reshape(self.n_uavs, 2)
+        zero = len(self._state) - 1
+        minuend, subtrahend = [], []
+        for i in range(self.n_uavs):
+            own = self.n_targets + i
+            seen = [2 * entity + xy for entity in range(n_entities) if entity != own for xy in (0, 1)]
+            velocity = 2 * n_entities + 2 * i
+            minuend.append([velocity, velocity + 1, 2 * own, 2 * own + 1, *seen])
+            subtrahend.append([zero] * 4 + [2 * own, 2 * own + 1] * (n_entities - 1))
+        self._minuend = np.array(minuend, dtype=np.intp)
+        self._subtrahend = np.array(subtrahend, dtype=np.intp)
+        # Where the x and the y of each offset lie in the flattened observation, as two (n_uavs, n_entities - 1)
+        # planes: np.hypot of two contiguous planes is twice as fast as of two strided column views.
+        offsets = 4 + 2 * np.arange(n_entities - 1) + obs_dim * np.arange(self.n_uavs)[:, None]
+        self._offset_planes = np.stack([offsets, offsets + 1])
+
         self.np_random, self.np_random_seed = seeding.np_random(None)
-        self._entities = np.zeros((n_entities, 2))
-        self._velocities = np.zeros((self.n_uavs, 2))
         self._target_velocities = np.zeros((self.n_targets, 2))
         self._targets_move = False
         self._path_length = np.zeros(self.n_uavs)
@@ -222,10 +228,10 @@ class raw_env(ParallelEnv, EzPickle):
     def action_space(self, agent: str) -> spaces.Box:
         return self.action_spaces[agent]
 
-    # Positions as views of the stacked entity array (copies are handed out by the public properties).
+    # Positions are views of the state array: the public properties hand out copies.
     @property
     def uav_positions(self) -> np.ndarray:
-        return self._entities[self._uav_slice].copy()
+        return self._uavs.copy()
 
     @property
     def target_positions(self) -> np.ndarray:
@@ -255,7 +261,7 @@ class raw_env(ParallelEnv, EzPickle):
 
     def state(self) -> np.ndarray:
         """Global state: all entity positions ([targets, UAVs, threats]) then the UAV velocities, float32."""
-        return np.concatenate([self._entities.ravel(), self._velocities.ravel()]).astype(np.float32)
+        return self._state[:-1].astype(np.float32)
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
@@ -270,17 +276,19 @@ class raw_env(ParallelEnv, EzPickle):
                 self.np_random, self.n_uavs, self.n_targets, self.n_threats, self.target_speed, self.sizes
             )
         self._layout = layout
-        self._entities = np.concatenate([layout.targets, layout.agents, layout.threats]).astype(np.float64)
+        self._entities[: self.n_targets] = layout.targets
+        self._uavs[:] = layout.agents
+        self._entities[self._threat_slice] = layout.threats
+        self._velocities[:] = 0.0
         self._target_velocities = np.array(layout.target_velocities, dtype=np.float64)
         # Reflection only flips signs, so targets that move at the start move all episode.
         self._targets_move = bool(self._target_velocities.any())
-        self._velocities = np.zeros((self.n_uavs, 2))
         self._path_length = np.zeros(self.n_uavs)
         self._steps = 0
         self._last_terms = None
         self.agents = self.possible_agents[:]
         if self.render_mode is not None:
-            self._trail = [self._entities[self._uav_slice].copy()]
+            self._trail = [self._uavs.copy()]
         observations, _ = self._observe()
         infos = {agent: {"scenario_id": layout.id} for agent in self.agents}
         return dict(zip(self.agents, observations)), infos
@@ -296,37 +304,47 @@ class raw_env(ParallelEnv, EzPickle):
         return layout
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
-        """Observations (n_uavs, obs_dim) and UAV-to-entity distances (n_uavs, n_entities)."""
-        uavs = self._entities[self._uav_slice]
-        offsets = self._entities[None, :, :] - uavs[:, None, :]  # (n_uavs, n_entities, 2)
-        distances = np.hypot(offsets[:, :, 0], offsets[:, :, 1])
-        relative = offsets.reshape(-1, 2)[self._observed].reshape(self.n_uavs, -1)
-        observations = np.concatenate([self._velocities, uavs, relative], axis=1, dtype=np.float32)
-        return observations, distances
+        """Observations (n_uavs, obs_dim), a new array each call, and the distances StepRules takes."""
+        frame = self._state[self._minuend] - self._state[self._subtrahend]  # (n_uavs, obs_dim) float64
+        # Columns 4.. are the offsets to [targets, other UAVs, threats]: (n_uavs, n_entities - 1) distances.
+        dx, dy = frame.ravel()[self._offset_planes]
+        return frame.astype(np.float32), np.hypot(dx, dy)
 
     def _action_array(self, actions: dict[str, Any]) -> np.ndarray:
+        """The agents' actions as one (n_agents, 2) float64 array, checked all at once."""
         try:
             stacked = np.array([actions[agent] for agent in self.agents], dtype=np.float64)
         except KeyError as missing:
             raise ValueError(f"actions: no action for agent {missing.args[0]!r}") from None
-        except (ValueError, TypeError) as error:
-            raise ValueError(f"actions: expected one array of shape (2,) per agent ({error})") from None
-        if stacked.shape != (len(self.agents), 2):
-            raise ValueError(f"actions: expected shape (2,) per agent, got {stacked.shape[1:]}")
+        except (ValueError, TypeError):
+            raise ValueError(self._action_problem(actions)) from None
         # One sum is finite when every action is (it can also overflow: then look closer).
-        if not math.isfinite(np.add.reduce(stacked, axis=None)) and not np.isfinite(stacked).all():
-            bad = self.agents[int(np.flatnonzero(~np.isfinite(stacked).all(axis=1))[0])]
-            raise ValueError(f"actions[{bad!r}]: non-finite value")
+        if stacked.shape != (len(self.agents), 2) or (
+            not math.isfinite(np.add.reduce(stacked, axis=None)) and not np.isfinite(stacked).all()
+        ):
+            raise ValueError(self._action_problem(actions))
         return stacked
+
+    def _action_problem(self, actions: dict[str, Any]) -> str:
+        """What is wrong with the first bad action, naming its agent (only called once an action is known bad)."""
+        for agent in self.agents:
+            try:
+                action = np.asarray(actions[agent], dtype=np.float64)
+            except (ValueError, TypeError) as error:
+                return f"actions[{agent!r}]: expected an array of shape (2,) ({error})"
+            if action.shape != (2,):
+                return f"actions[{agent!r}]: expected shape (2,), got {action.shape}"
+            if not np.isfinite(action).all():
+                return f"actions[{agent!r}]: non-finite value"
+        return "actions: expected one array of shape (2,) per agent"
 
     def _move(self, actions: dict[str, Any]) -> None:
         """Paper eq. 6 for the UAVs, constant velocity with reflection for the targets."""
-        velocities = cap_speed(self._action_array(actions), self.max_speed)
+        velocities = cap_speed(self._action_array(actions), self.max_speed, out=self._velocities)
         displacement = velocities * self.dt
         if self.action_noise > 0:
             displacement += self.np_random.normal(0.0, self.action_noise, size=displacement.shape)
-        self._velocities = velocities
-        self._entities[self._uav_slice] += displacement
+        self._uavs += displacement
         self._path_length += np.hypot(displacement[:, 0], displacement[:, 1])
         if self._targets_move:
             targets, self._target_velocities = move_targets(
@@ -335,7 +353,7 @@ class raw_env(ParallelEnv, EzPickle):
             self._entities[: self.n_targets] = targets
         self._steps += 1
         if self.render_mode is not None:
-            self._trail.append(self._entities[self._uav_slice].copy())
+            self._trail.append(self._uavs.copy())
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
@@ -344,11 +362,11 @@ class raw_env(ParallelEnv, EzPickle):
         observations, distances = self._observe()
         terms = self._rules.terms(distances)
         self._last_terms = terms
-        penalties = terms.r2 + terms.r3
+        penalties = [r2 + r3 for r2, r3 in zip(terms.r2, terms.r3)]
         if self.reward_mode == "global":
-            rewards = [terms.r1 + float(penalties.sum())] * self.n_uavs
+            rewards = [terms.r1 + float(np.add.reduce(penalties))] * self.n_uavs
         else:
-            rewards = (terms.r1 + penalties).tolist()
+            rewards = [terms.r1 + penalty for penalty in penalties]
         truncated = not terms.task_complete and self._steps >= self.max_steps
         agents = self.agents
         step_result = (
@@ -363,24 +381,36 @@ class raw_env(ParallelEnv, EzPickle):
         return step_result
 
     def _step_infos(self, terms: StepTerms, truncated: bool) -> dict[str, dict[str, Any]]:
-        shared = {
-            "agent_agent_collisions": terms.agent_agent_collisions,
-            "agent_threat_collisions": terms.agent_threat_collisions,
-            "covered_by": terms.covered_by,
-            "task_complete": terms.task_complete,
-            "TimeLimit.truncated": truncated,
-        }
+        r1, n_aa, n_ad, covered_by, complete = (
+            terms.r1,
+            terms.agent_agent_collisions,
+            terms.agent_threat_collisions,
+            terms.covered_by,
+            terms.task_complete,
+        )
         per_uav = zip(
             self.agents,
-            terms.r2.tolist(),
-            terms.r3.tolist(),
-            terms.uav_collisions.tolist(),
-            terms.threat_collisions.tolist(),
+            terms.r2,
+            terms.r3,
+            terms.uav_collisions,
+            terms.threat_collisions,
             self._path_length.tolist(),
         )
+        # One dict display per agent: cheaper than merging a dict of the shared keys into each.
         return {
-            agent: {"r1": terms.r1, "r2": r2, "r3": r3, "uav_collisions": n_uu, "threat_collisions": n_ud,
-                    "path_length": flown, **shared}
+            agent: {
+                "r1": r1,
+                "r2": r2,
+                "r3": r3,
+                "uav_collisions": n_uu,
+                "threat_collisions": n_ud,
+                "path_length": flown,
+                "agent_agent_collisions": n_aa,
+                "agent_threat_collisions": n_ad,
+                "covered_by": covered_by,
+                "task_complete": complete,
+                "TimeLimit.truncated": truncated,
+            }
             for agent, r2, r3, n_uu, n_ud, flown in per_uav
         }
 

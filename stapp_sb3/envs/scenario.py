@@ -60,30 +60,34 @@ def _sample_points(
 ) -> np.ndarray | None:
     """Rejection sampling, one point at a time from batches of candidates (None if the space is too crowded).
 
-    Every point to keep away from, fixed or placed, is one row of ``obstacles`` with its own clearance.
+    Each point is the first candidate of its batch that keeps its clearance from every point to keep away from,
+    fixed or placed.
     """
-    n_fixed = sum(len(others) for others, _ in keep_away)
-    obstacles = np.empty((n_fixed + count, 2))
-    clearances = np.full(n_fixed + count, own_separation)
-    row = 0
-    for others, gap in keep_away:
-        obstacles[row : row + len(others)] = others
-        clearances[row : row + len(others)] = gap
-        row += len(others)
+    obstacles = [(x, y, gap) for others, gap in keep_away for x, y in np.asarray(others).tolist()]
+    placed = []
     for _ in range(count):
         for _ in range(_MAX_BATCHES):
-            candidates = np_random.uniform(-half_width, half_width, size=(_CANDIDATE_BATCH, 2))
-            offsets = candidates[:, None, :] - obstacles[None, :row, :]  # (batch, row, 2)
-            clear = np.hypot(offsets[:, :, 0], offsets[:, :, 1]) >= clearances[:row]
-            valid = np.logical_and.reduce(clear, axis=1)
-            first = valid.argmax()  # the first valid candidate, or 0 when there is none
-            if valid[first]:
-                obstacles[row] = candidates[first]
-                row += 1
+            point = _first_fit(np_random.uniform(-half_width, half_width, size=(_CANDIDATE_BATCH, 2)), obstacles)
+            if point is not None:
                 break
         else:
             return None
-    return obstacles[n_fixed:]
+        placed.append(point)
+        obstacles.append((*point, own_separation))
+    return np.array(placed, dtype=np.float64).reshape(count, 2)
+
+
+def _first_fit(candidates: np.ndarray, obstacles: list[tuple[float, float, float]]) -> tuple[float, float] | None:
+    """The first candidate at least each obstacle's clearance ``(x, y, clearance)`` away from it, or None.
+
+    Plain Python, one candidate at a time: the first usually fits, and at these sizes that is several times cheaper
+    than measuring the whole batch with numpy.
+    """
+    for candidate in candidates:
+        cx, cy = candidate.tolist()
+        if all(math.hypot(cx - x, cy - y) >= gap for x, y, gap in obstacles):
+            return cx, cy
+    return None
 
 
 def random_layout(
@@ -104,9 +108,7 @@ def random_layout(
         targets = _sample_points(np_random, n_targets, 0.9, ((threats, r_d + r_t + r_u),), 2 * r_t)
         if targets is None:
             continue
-        agents = _sample_points(
-            np_random, n_uavs, 1.0, ((threats, r_d + 2 * r_u), (targets, r_t + r_u)), 4 * r_u
-        )
+        agents = _sample_points(np_random, n_uavs, 1.0, ((threats, r_d + 2 * r_u), (targets, r_t + r_u)), 4 * r_u)
         if agents is None:
             continue
         headings = np_random.uniform(0.0, 2 * np.pi, size=n_targets)
@@ -234,9 +236,9 @@ def parse_scenario_set(document: Any, source: str = "scenarios") -> ScenarioSet:
     layouts = [parse_layout(entry, f"{source}: scenarios[{i}]", sizes) for i, entry in enumerate(entries)]
     counts = (len(layouts[0].agents), len(layouts[0].targets), len(layouts[0].threats))
     for i, layout in enumerate(layouts):
-        for name, expected, got in zip(("agents", "targets", "threats"), counts, (
-            len(layout.agents), len(layout.targets), len(layout.threats)
-        )):
+        for name, expected, got in zip(
+            ("agents", "targets", "threats"), counts, (len(layout.agents), len(layout.targets), len(layout.threats))
+        ):
             if got != expected:
                 raise ScenarioError(
                     f"{source}: scenarios[{i}].{name}: {got} entries, but scenarios[0] has {expected}"
