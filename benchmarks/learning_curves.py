@@ -39,8 +39,12 @@ def evaluations(run_dir: Path) -> list[dict]:
         timed = [r for r in rows[index:] if r.get("time/time_elapsed")] or [
             r for r in rows[:index] if r.get("time/time_elapsed")
         ][-1:]
-        history.append({"wall_seconds": float(timed[0]["time/time_elapsed"]),
-                        **{key: float(row[f"eval/{key}"]) for key in ("tcr", "cpbaa", "cpbat")}})
+        history.append(
+            {
+                "wall_seconds": float(timed[0]["time/time_elapsed"]),
+                **{key: float(row[f"eval/{key}"]) for key in ("tcr", "cpbaa", "cpbat")},
+            }
+        )
     return history
 
 
@@ -96,8 +100,10 @@ def main() -> None:
     figure.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out, dpi=100)
-    print(f"| group | runs | final TCR | TCR over the last {args.window:.0f} s | best TCR | final CPBAA | final CPBAT |"
-          " wall s |")
+    print(
+        f"| group | runs | final TCR | TCR over the last {args.window:.0f} s | best TCR | final CPBAA | final CPBAT |"
+        " wall s |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for label, runs in groups.items():
         print(summary_row(label, runs, args.window))

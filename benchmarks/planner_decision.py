@@ -28,8 +28,10 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20, help="generated layouts per setting")
     parser.add_argument("--seed", type=int, default=0, help="seed of the generated layouts")
     args = parser.parse_args()
-    print(f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-          f"numpy {np.__version__}; {args.episodes} layouts per row, seed {args.seed}")
+    print(
+        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+        f"numpy {np.__version__}; {args.episodes} layouts per row, seed {args.seed}"
+    )
     print("| N_U | N_D | policy | steps timed | median µs/step | p90 µs/step | TCR |")
     print("|---|---|---|---|---|---|---|")
     for n_uavs, n_threats in SETTINGS:
@@ -38,8 +40,10 @@ def main() -> None:
         for policy in (ClassicalPlanner.for_env(raw_env(**config)), RandomPolicy(args.seed)):
             result = evaluate(policy, layouts, config)
             decisions = np.concatenate([record.decision_seconds for record in result.records]) * 1e6
-            print(f"| {n_uavs} | {n_threats} | {policy.name} | {len(decisions)} | {np.median(decisions):.0f} "
-                  f"| {np.percentile(decisions, 90):.0f} | {result.summary['tcr']:.0%} |")
+            print(
+                f"| {n_uavs} | {n_threats} | {policy.name} | {len(decisions)} | {np.median(decisions):.0f} "
+                f"| {np.percentile(decisions, 90):.0f} | {result.summary['tcr']:.0%} |"
+            )
 
 
 if __name__ == "__main__":

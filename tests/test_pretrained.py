@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from stapp_sb3.envs import load_scenarios
@@ -42,3 +44,40 @@ def test_a_model_for_another_world_is_refused():
         ValueError, match="trained for 3 UAVs, assignment-encoded observations of size 25, but this env has 5 UAVs"
     ):
         load_policy("maddpg-n3d2", raw_env(n_uavs=5, n_threats=4))
+
+
+def test_ship_writes_the_model_and_its_manifest_entry(tmp_path, monkeypatch):
+    from stapp_sb3.config import config_from_dict
+    from stapp_sb3.pretrained import ship as ship_module
+    from stapp_sb3.safety import SafetyFilter
+    from stapp_sb3.training import TrainConfig, train
+
+    config = config_from_dict(
+        TrainConfig,
+        dict(
+            algo="matd3",
+            n_envs=2,
+            total_timesteps=300,
+            learning_starts=60,
+            batch_size=16,
+            net_arch=[8],
+            eval_freq=0,
+            checkpoint_freq=0,
+            max_steps=5,
+            buffer_size=1000,
+            log_dir=str(tmp_path / "runs"),
+            progress_bar=False,
+            verbose=0,
+            device="cpu",
+        ),
+    )
+    run_dir = train(config).run_dir
+    monkeypatch.setattr(ship_module, "PRETRAINED_DIR", tmp_path)
+    monkeypatch.setattr(ship_module, "MANIFEST", tmp_path / "manifest.json")
+    monkeypatch.setattr(ship_module, "manifest", lambda: {})
+    entry = ship_module.ship(run_dir, "tiny", "final_model.zip", safety_filter=True, notes="a test")
+    assert entry["safety_filter"] == "added at shipping" and entry["observation_encoding"] == "assignment"
+    assert "--total-timesteps 300" in entry["train_command"] and entry["notes"] == "a test"
+    assert json.loads((tmp_path / "manifest.json").read_text())["tiny"] == entry
+    assert isinstance(load_policy(f"matd3:{tmp_path / 'tiny.zip'}", raw_env()), SafetyFilter)
+    assert not isinstance(load_policy(f"matd3:{run_dir / 'final_model.zip'}", raw_env()), SafetyFilter)

@@ -105,7 +105,7 @@ def test_same_seed_same_run(tmp_path):
     clocks = ("time", "wall_seconds")
     strip = [{k: v for k, v in entry.items() if k not in clocks} for entry in first.eval_history]
     assert strip == [{k: v for k, v in entry.items() if k not in clocks} for entry in second.eval_history]
-    observations = make_vec_env(2, seed=3).reset()
+    observations = make_vec_env(2, seed=3, observation_encoding="assignment").reset()
     first_actions = first.model.predict(observations, deterministic=True)[0]
     np.testing.assert_array_equal(first_actions, second.model.predict(observations, deterministic=True)[0])
     assert not np.allclose(first_actions, third.model.predict(observations, deterministic=True)[0])

@@ -39,8 +39,16 @@ from stapp_sb3.tuning.study import make_pruner
 
 REPO_DIR = Path(__file__).resolve().parents[1]
 TINY_TRAIN = {
-    "n_envs": 2, "learning_starts": 120, "eval_episodes": 5, "net_arch": [32, 32], "batch_size": 32,
-    "buffer_size": 5000, "checkpoint_freq": 0, "save_replay_buffer": False, "progress_bar": False, "verbose": 0,
+    "n_envs": 2,
+    "learning_starts": 120,
+    "eval_episodes": 5,
+    "net_arch": [32, 32],
+    "batch_size": 32,
+    "buffer_size": 5000,
+    "checkpoint_freq": 0,
+    "save_replay_buffer": False,
+    "progress_bar": False,
+    "verbose": 0,
 }
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -179,8 +187,13 @@ def scripted_train(tcr_values: list[float], nan_at: int | None = None):
     def fake_train(config, run_dir=None, resume=False, extra_callbacks=None, on_evaluation=None):
         history = []
         for index, tcr in enumerate(tcr_values):
-            metrics = {"tcr": math.nan if index == nan_at else tcr, "cpbaa": 0.01, "cpbat": 0.02,
-                       "mean_reward": -5.0, "mean_steps": 50.0}
+            metrics = {
+                "tcr": math.nan if index == nan_at else tcr,
+                "cpbaa": 0.01,
+                "cpbat": 0.02,
+                "mean_reward": -5.0,
+                "mean_steps": 50.0,
+            }
             history.append(metrics)
             if not on_evaluation(metrics):
                 break
@@ -261,8 +274,13 @@ def test_tiny_study_end_to_end_resumes_and_reports(tmp_path, capsys):
     assert main(["tune", "--report", "--study-name", "tiny", "--log-dir", str(tmp_path), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert printed.count("|COMPLETE|") == 3 and "sigma" in printed
-    for name in ("trials.md", "best_config.yaml", "optimization_history.png", "param_importances.png",
-                 "slice_sigma.png"):
+    for name in (
+        "trials.md",
+        "best_config.yaml",
+        "optimization_history.png",
+        "param_importances.png",
+        "slice_sigma.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     best = load_train_config(out / "best_config.yaml")
     trial = optuna.load_study(study_name="tiny", storage=open_storage(None, "tiny", tmp_path, 60, 180, 2)).best_trial
@@ -280,14 +298,28 @@ def test_report_of_a_missing_study_is_a_clear_error(tmp_path, capsys):
     assert main(["tune", "--report", "--study-name", "nothing", "--log-dir", str(tmp_path)]) == 2
     assert "no journal" in capsys.readouterr().err
     journal_study(tmp_path, "other", tiny_study_config())
-    assert main(["tune", "--report", "--study-name", "nothing", "--log-dir", str(tmp_path),
-                 "--storage", str(tmp_path / "optuna" / "other.journal")]) == 2
+    assert (
+        main(
+            [
+                "tune",
+                "--report",
+                "--study-name",
+                "nothing",
+                "--log-dir",
+                str(tmp_path),
+                "--storage",
+                str(tmp_path / "optuna" / "other.journal"),
+            ]
+        )
+        == 2
+    )
     assert "no study 'nothing'" in capsys.readouterr().err
 
 
 def test_multi_objective_study_gives_two_values_and_a_pareto_front(tmp_path):
-    study = run_study("multi", tiny_study_config(objective="multi", population_size=2), n_trials=2,
-                      log_dir=str(tmp_path))
+    study = run_study(
+        "multi", tiny_study_config(objective="multi", population_size=2), n_trials=2, log_dir=str(tmp_path)
+    )
     assert [len(trial.values) for trial in study.trials] == [2, 2]
     assert all(trial.values[1] >= 0 for trial in study.trials)
     written = {path.name for path in write_report(study, tmp_path / "report")}
@@ -359,8 +391,9 @@ def wait_for_training_trial(storage, name: str, process: subprocess.Popen, secon
             study = optuna.load_study(study_name=name, storage=storage)
         except KeyError:
             study = None
-        if study is not None and any("train_config" in trial.user_attrs
-                                     for trial in study.get_trials(states=(TrialState.RUNNING,))):
+        if study is not None and any(
+            "train_config" in trial.user_attrs for trial in study.get_trials(states=(TrialState.RUNNING,))
+        ):
             return
         time.sleep(0.1)
     raise AssertionError(f"no trial started training within {seconds} s (worker exit code {process.poll()})")
@@ -372,10 +405,25 @@ def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path, backend):
     config_path = tmp_path / "study.yaml"
     config_path.write_text(yaml.safe_dump(tiny_study_values(budget=2400, heartbeat_interval=1, grace_period=2)))
     storage_url = None if backend == "journal" else f"sqlite:///{tmp_path / 'study.db'}"
-    command = [sys.executable, "-m", "stapp_sb3", "tune", "--study-name", "killed", "--study-config",
-               str(config_path), "--n-trials", "2", "--log-dir", str(tmp_path)]
-    worker = subprocess.Popen(command + (["--storage", storage_url] if storage_url else []),
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    command = [
+        sys.executable,
+        "-m",
+        "stapp_sb3",
+        "tune",
+        "--study-name",
+        "killed",
+        "--study-config",
+        str(config_path),
+        "--n-trials",
+        "2",
+        "--log-dir",
+        str(tmp_path),
+    ]
+    worker = subprocess.Popen(
+        command + (["--storage", storage_url] if storage_url else []),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     storage = open_storage(storage_url, "killed", tmp_path, 1, 2, 2)
     try:
         wait_for_training_trial(storage, "killed", worker, seconds=60)
@@ -387,8 +435,9 @@ def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path, backend):
     if backend == "sqlite":  # grace 2 s after the last heartbeat (<= 1 s before the kill); SQLite's now() has 1 s steps
         time.sleep(4.5)
 
-    study = run_study("killed", load_study_config(config_path), n_trials=2, storage_url=storage_url,
-                      log_dir=str(tmp_path))
+    study = run_study(
+        "killed", load_study_config(config_path), n_trials=2, storage_url=storage_url, log_dir=str(tmp_path)
+    )
     trials = study.get_trials()
     assert trials[0].state == TrialState.FAIL
     assert [trial.state for trial in trials[1:]] == [TrialState.COMPLETE] * 2

@@ -20,13 +20,18 @@ from stapp_sb3.policy import load_policy
 COMMAND = "evaluate"
 HELP = "evaluate a policy on a scenario set: TCR, CPBAA, CPBAT, distance ratio, steps, decision time"
 # Flags that describe random layouts: a scenario file fixes these itself.
-LAYOUT_FLAGS = {"n_uavs": "--n-uavs", "n_targets": "--n-targets", "n_threats": "--n-threats",
-                "target_speed": "--target-speed"}
+LAYOUT_FLAGS = {
+    "n_uavs": "--n-uavs",
+    "n_targets": "--n-targets",
+    "n_threats": "--n-threats",
+    "target_speed": "--target-speed",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policy", required=True, metavar="SPEC",
-                        help="random, classical, a shipped name, ALGO:PATH or a model PATH")
+    parser.add_argument(
+        "--policy", required=True, metavar="SPEC", help="random, classical, a shipped name, ALGO:PATH or a model PATH"
+    )
     parser.add_argument("--scenarios", metavar="FILE", help="stapp-scenarios/1 file to evaluate on")
     parser.add_argument("--episodes", type=int, metavar="N", help="evaluate on N random layouts instead of a file")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random layouts and of the random policy")
@@ -101,8 +106,12 @@ def run(args: argparse.Namespace) -> int:
     if args.mcap is not None:
         from stapp_sb3.recording import write_mcap
 
-        metadata = {"env_config": result.env_config, "policy": args.policy, "seed": args.seed,
-                    "scenarios": args.scenarios}
+        metadata = {
+            "env_config": result.env_config,
+            "policy": args.policy,
+            "seed": args.seed,
+            "scenarios": args.scenarios,
+        }
         write_mcap(args.mcap, result.records, metadata)
         print(f"episodes: {args.mcap}")
     return 0

@@ -23,8 +23,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def summary_table(episodes: list[ReplayedEpisode]) -> str:
-    header = (f"{'episode':>7}  {'scenario':<14} {'steps':>5}  {'completed':<9} {'uav-uav':>7} {'uav-threat':>10} "
-              f"{'path length':>11}")
+    header = (
+        f"{'episode':>7}  {'scenario':<14} {'steps':>5}  {'completed':<9} {'uav-uav':>7} {'uav-threat':>10} "
+        f"{'path length':>11}"
+    )
     lines = [header]
     for episode in episodes:
         lines.append(

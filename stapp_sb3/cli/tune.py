@@ -17,20 +17,36 @@ HELP = "tune hyperparameters with Optuna (journal file or RDB storage, several w
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--study-name", required=True, help="name of the study (its journal file, its trial folders)")
-    parser.add_argument("--storage", metavar="URL", help="postgresql://..., mysql://..., sqlite:///FILE or "
-                        "FILE.journal (default: <log-dir>/optuna/<study-name>.journal)")
+    parser.add_argument(
+        "--storage",
+        metavar="URL",
+        help="postgresql://..., mysql://..., sqlite:///FILE or "
+        "FILE.journal (default: <log-dir>/optuna/<study-name>.journal)",
+    )
     parser.add_argument("--log-dir", default="logs", help="folder of the journal and of trial run folders")
     parser.add_argument("--report", action="store_true", help="print the trials table and write the report files")
     parser.add_argument("--out", metavar="DIR", help="report folder (default: <log-dir>/optuna/<study-name>/report)")
-    parser.add_argument("--study-config", metavar="FILE", help="YAML of the study's fixed parts (tuning/*.yaml; "
-                        "default: tuning/default.yaml, built in); the flags below override it")
-    parser.add_argument("--n-trials", type=int, default=20,
-                        help="run until the study has this many COMPLETE, PRUNED or RUNNING trials (default: 20)")
+    parser.add_argument(
+        "--study-config",
+        metavar="FILE",
+        help="YAML of the study's fixed parts (tuning/*.yaml; "
+        "default: tuning/default.yaml, built in); the flags below override it",
+    )
+    parser.add_argument(
+        "--n-trials",
+        type=int,
+        default=20,
+        help="run until the study has this many COMPLETE, PRUNED or RUNNING trials (default: 20)",
+    )
     parser.add_argument("--workers", type=int, default=1, help="worker processes on this machine (default: 1)")
     parser.add_argument("--algo", choices=ALGORITHMS, default=argparse.SUPPRESS, help="algorithm to tune")
     parser.add_argument("--budget", type=int, default=argparse.SUPPRESS, help="training timesteps per trial")
-    parser.add_argument("--objective", choices=OBJECTIVES, default=argparse.SUPPRESS,
-                        help="tcr: maximize TCR with pruning; multi: TCR and -(CPBAA + CPBAT), NSGA-II, no pruning")
+    parser.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default=argparse.SUPPRESS,
+        help="tcr: maximize TCR with pruning; multi: TCR and -(CPBAA + CPBAT), NSGA-II, no pruning",
+    )
 
 
 def study_config_from_args(args: argparse.Namespace) -> StudyConfig:
@@ -44,8 +60,14 @@ def report(args: argparse.Namespace) -> int:
     if args.storage is None and not journal_path(args.study_name, args.log_dir).exists():
         raise ValueError(f"no journal {journal_path(args.study_name, args.log_dir)} (pass --storage or --log-dir)")
     defaults = StudyConfig()
-    storage = open_storage(args.storage, args.study_name, args.log_dir, defaults.heartbeat_interval,
-                           defaults.grace_period, defaults.max_retry)
+    storage = open_storage(
+        args.storage,
+        args.study_name,
+        args.log_dir,
+        defaults.heartbeat_interval,
+        defaults.grace_period,
+        defaults.max_retry,
+    )
     study = load_existing_study(storage, args.study_name)
     print(trials_table(study))
     print(study_summary(study))
@@ -63,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         print("multi-objective study: no pruning (Optuna's trial.report supports single-objective studies only)")
     study = run_study(args.study_name, study_config, args.n_trials, args.workers, args.storage, args.log_dir)
     print(study_summary(study))
-    print(f"report: stapp tune --report --study-name {args.study_name}"
-          + (f" --storage {args.storage}" if args.storage else ""))
+    print(
+        f"report: stapp tune --report --study-name {args.study_name}"
+        + (f" --storage {args.storage}" if args.storage else "")
+    )
     return 0

@@ -6,8 +6,18 @@ from typing import Any
 
 import numpy as np
 
-UAV_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
-               "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+UAV_COLOURS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:gray",
+    "tab:olive",
+    "tab:cyan",
+)
 
 
 def _pyplot() -> Any:

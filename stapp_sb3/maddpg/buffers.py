@@ -105,11 +105,14 @@ class JointReplayBuffer(ReplayBuffer):
         dones = self.dones[steps, subs] * (1 - self.timeouts[steps, subs])
         # Fancy indexing already made fresh arrays: hand their memory to torch instead of copying it again.
         return JointReplayBufferSamples(
-            *(th.from_numpy(array).to(self.device) for array in (
-                self.observations[steps, subs],
-                self.actions[steps, subs],
-                self.next_observations[steps, subs],
-                dones[:, None],
-                self.rewards[steps, subs],
-            ))
+            *(
+                th.from_numpy(array).to(self.device)
+                for array in (
+                    self.observations[steps, subs],
+                    self.actions[steps, subs],
+                    self.next_observations[steps, subs],
+                    dones[:, None],
+                    self.rewards[steps, subs],
+                )
+            )
         )

@@ -62,8 +62,12 @@ def render_episode(episode: ReplayedEpisode, out: str | os.PathLike[str]) -> Pat
         temporary = target.with_name(f".{target.name}.{uuid.uuid4().hex}.tmp")
         try:
             images[0].save(
-                temporary, format="GIF", save_all=True, append_images=images[1:],
-                duration=max(1, round(episode.dt_ns / 1e6)), loop=0,
+                temporary,
+                format="GIF",
+                save_all=True,
+                append_images=images[1:],
+                duration=max(1, round(episode.dt_ns / 1e6)),
+                loop=0,
             )
             os.replace(temporary, target)
         except BaseException:

@@ -74,8 +74,10 @@ class ReplayedEpisode:
     @property
     def sizes(self) -> dict[str, float]:
         """Radii in ``draw_scene``'s keys."""
-        return {key: float(self.env_config[f"{name}_radius"]) for key, name in
-                (("agent", "uav"), ("target", "target"), ("threat", "threat"))}
+        return {
+            key: float(self.env_config[f"{name}_radius"])
+            for key, name in (("agent", "uav"), ("target", "target"), ("threat", "threat"))
+        }
 
     @property
     def sigma(self) -> float:

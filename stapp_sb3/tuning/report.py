@@ -49,8 +49,14 @@ def trials_table(study: optuna.Study) -> str:
         final = trial.user_attrs.get("final_metrics", {})
         metrics = [final.get(name) for name in FINAL_METRIC_COLUMNS]
         seconds = trial.duration.total_seconds() if trial.duration is not None else None
-        cells = [trial.number, trial.state.name, *values, *metrics, seconds,
-                 *(trial.params.get(name) for name in param_names)]
+        cells = [
+            trial.number,
+            trial.state.name,
+            *values,
+            *metrics,
+            seconds,
+            *(trial.params.get(name) for name in param_names),
+        ]
         rows.append("|" + "|".join(format_value(cell) for cell in cells) + "|")
     return "\n".join(rows)
 
@@ -87,16 +93,18 @@ def save_plots(study: optuna.Study, out_dir: Path) -> list[Path]:
     plots: dict[str, Callable[[], Any]] = {}
     if complete:
         plots["optimization_history.png"] = lambda: optuna_plots.plot_optimization_history(
-            study, target=tcr, target_name="TCR")
+            study, target=tcr, target_name="TCR"
+        )
         if any("sigma" in trial.params for trial in complete):
             plots["slice_sigma.png"] = lambda: optuna_plots.plot_slice(
-                study, params=["sigma"], target=tcr, target_name="TCR")
+                study, params=["sigma"], target=tcr, target_name="TCR"
+            )
     if len(complete) >= 2:  # the importance evaluator ranks by low target values: -TCR on a Pareto front
         plots["param_importances.png"] = lambda: optuna_plots.plot_param_importances(
-            study, target=None if single else (lambda trial: -trial.values[0]), target_name="TCR")
+            study, target=None if single else (lambda trial: -trial.values[0]), target_name="TCR"
+        )
     if not single and complete:
-        plots["pareto_front.png"] = lambda: optuna_plots.plot_pareto_front(
-            study, target_names=["TCR", "CPBAA+CPBAT"])
+        plots["pareto_front.png"] = lambda: optuna_plots.plot_pareto_front(study, target_names=["TCR", "CPBAA+CPBAT"])
     written = []
     for name, draw in plots.items():
         with warnings.catch_warnings():

@@ -54,8 +54,9 @@ def sqlalchemy_url(url: str) -> str:
     return f"postgresql{separator}{rest}"
 
 
-def open_storage(url: str | None, study_name: str, log_dir: str | Path, heartbeat_interval: int,
-                 grace_period: int, max_retry: int) -> BaseStorage:
+def open_storage(
+    url: str | None, study_name: str, log_dir: str | Path, heartbeat_interval: int, grace_period: int, max_retry: int
+) -> BaseStorage:
     """The storage of ``url`` (None: the study's journal file under ``log_dir``); ValueError naming a bad URL."""
     if url is None or (url.endswith(".journal") and "://" not in url):
         path = journal_path(study_name, log_dir) if url is None else Path(url)
@@ -63,19 +64,25 @@ def open_storage(url: str | None, study_name: str, log_dir: str | Path, heartbea
         return JournalStorage(JournalFileBackend(str(path), lock_obj=JournalFileOpenLock(str(path))))
     scheme = url.partition("://")[0].split("+")[0]
     if "://" not in url or scheme not in RDB_SCHEMES:
-        raise ValueError(f"--storage {redacted(url)}: expected a path ending in .journal or a URL "
-                         f"{', '.join(s + '://...' for s in RDB_SCHEMES)}")
+        raise ValueError(
+            f"--storage {redacted(url)}: expected a path ending in .journal or a URL "
+            f"{', '.join(s + '://...' for s in RDB_SCHEMES)}"
+        )
     try:
         with warnings.catch_warnings():  # heartbeats are experimental in Optuna; we rely on them on purpose
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             return RDBStorage(
-                sqlalchemy_url(url), heartbeat_interval=heartbeat_interval, grace_period=grace_period,
+                sqlalchemy_url(url),
+                heartbeat_interval=heartbeat_interval,
+                grace_period=grace_period,
                 heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=max_retry),
                 engine_kwargs={"pool_pre_ping": True},
             )
     except Exception as error:  # sqlalchemy and driver errors differ by backend; all mean "cannot use this URL"
-        raise ValueError(f"--storage {redacted(url)}: cannot open ({type(error).__name__}: "
-                         f"{str(error).splitlines()[0] if str(error) else 'no detail'})") from None
+        raise ValueError(
+            f"--storage {redacted(url)}: cannot open ({type(error).__name__}: "
+            f"{str(error).splitlines()[0] if str(error) else 'no detail'})"
+        ) from None
 
 
 def process_start_time(pid: int) -> str | None:

@@ -48,28 +48,39 @@ def make_pruner(study_config: StudyConfig) -> optuna.pruners.BasePruner:
     if study_config.pruner == "halving":
         return optuna.pruners.SuccessiveHalvingPruner(min_resource=1, reduction_factor=3)
     # Steps are evaluation numbers from 1; MedianPruner may prune at step >= n_warmup_steps.
-    return optuna.pruners.MedianPruner(n_startup_trials=study_config.n_startup_trials,
-                                       n_warmup_steps=study_config.n_warmup_evaluations + 1)
+    return optuna.pruners.MedianPruner(
+        n_startup_trials=study_config.n_startup_trials, n_warmup_steps=study_config.n_warmup_evaluations + 1
+    )
 
 
-def storage_for(storage_url: str | None, study_name: str, log_dir: str | Path,
-                study_config: StudyConfig) -> BaseStorage:
-    return open_storage(storage_url, study_name, log_dir, study_config.heartbeat_interval,
-                        study_config.grace_period, study_config.max_retry)
+def storage_for(
+    storage_url: str | None, study_name: str, log_dir: str | Path, study_config: StudyConfig
+) -> BaseStorage:
+    return open_storage(
+        storage_url,
+        study_name,
+        log_dir,
+        study_config.heartbeat_interval,
+        study_config.grace_period,
+        study_config.max_retry,
+    )
 
 
 def create_or_load_study(storage: BaseStorage, study_name: str, study_config: StudyConfig) -> optuna.Study:
     """The study ``study_name`` (created if new); ValueError if it exists with other fixed parts."""
-    study = optuna.create_study(storage=storage, study_name=study_name, load_if_exists=True,
-                                directions=study_directions(study_config))
+    study = optuna.create_study(
+        storage=storage, study_name=study_name, load_if_exists=True, directions=study_directions(study_config)
+    )
     wanted = study_config.as_dict()
     stored = study.user_attrs.get("study_config")
     if stored is None:
         study.set_user_attr("study_config", wanted)
     elif stored != wanted:
         changed = sorted(key for key in set(stored) | set(wanted) if stored.get(key) != wanted.get(key))
-        raise ValueError(f"study {study_name!r} exists with other settings ({', '.join(changed)}: "
-                         f"{[stored.get(key) for key in changed]}); use its settings or a new --study-name")
+        raise ValueError(
+            f"study {study_name!r} exists with other settings ({', '.join(changed)}: "
+            f"{[stored.get(key) for key in changed]}); use its settings or a new --study-name"
+        )
     return study
 
 
@@ -90,22 +101,28 @@ def counted_trials(study: optuna.Study) -> int:
 
 def print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
     values = "-" if trial.values is None else ", ".join(f"{value:.4f}" for value in trial.values)
-    params = ", ".join(f"{name}={value:.4g}" if isinstance(value, float) else f"{name}={value}"
-                       for name, value in trial.params.items())
+    params = ", ".join(
+        f"{name}={value:.4g}" if isinstance(value, float) else f"{name}={value}" for name, value in trial.params.items()
+    )
     seconds = trial.duration.total_seconds() if trial.duration is not None else float("nan")
     print(f"trial {trial.number} {trial.state.name} value {values} ({params}) {seconds:.0f} s", flush=True)
 
 
-def run_worker(study_name: str, storage_url: str | None, log_dir: str, study_config: StudyConfig, n_trials: int,
-               worker_index: int) -> None:
+def run_worker(
+    study_name: str, storage_url: str | None, log_dir: str, study_config: StudyConfig, n_trials: int, worker_index: int
+) -> None:
     """One worker process: trials one at a time until the study counts ``n_trials`` (see the module docstring)."""
     torch.set_num_threads(1)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = storage_for(storage_url, study_name, log_dir, study_config)
     probe = optuna.load_study(study_name=study_name, storage=storage)
     seed = study_config.seed + worker_index + len(probe.trials)
-    study = optuna.load_study(study_name=study_name, storage=storage, sampler=make_sampler(study_config, seed),
-                              pruner=make_pruner(study_config))
+    study = optuna.load_study(
+        study_name=study_name,
+        storage=storage,
+        sampler=make_sampler(study_config, seed),
+        pruner=make_pruner(study_config),
+    )
     objective = TrialObjective(study_config, study_name, log_dir)
     while True:
         recover_dead_trials(study, storage, study_config)
@@ -114,8 +131,14 @@ def run_worker(study_name: str, storage_url: str | None, log_dir: str, study_con
         study.optimize(objective, n_trials=1, callbacks=[print_trial], gc_after_trial=True)
 
 
-def run_study(study_name: str, study_config: StudyConfig, n_trials: int, workers: int = 1,
-              storage_url: str | None = None, log_dir: str = "logs") -> optuna.Study:
+def run_study(
+    study_name: str,
+    study_config: StudyConfig,
+    n_trials: int,
+    workers: int = 1,
+    storage_url: str | None = None,
+    log_dir: str = "logs",
+) -> optuna.Study:
     """Create or resume the study, recover trials of dead workers, then run ``workers`` worker processes
     (``workers == 1``: in this process) until the study counts ``n_trials`` trials."""
     if n_trials < 1 or workers < 1:

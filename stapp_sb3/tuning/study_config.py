@@ -36,8 +36,9 @@ class StudyConfig:
     """What every trial of a study shares. ``budget`` counts VecEnv rows like ``total_timesteps``."""
 
     algo: str = option("matd3", "algorithm whose parameters are tuned", ALGORITHMS)
-    objective: str = option("tcr", "maximize TCR (tcr), or TCR and -(CPBAA + CPBAT) on a Pareto front (multi)",
-                            OBJECTIVES)
+    objective: str = option(
+        "tcr", "maximize TCR (tcr), or TCR and -(CPBAA + CPBAT) on a Pareto front (multi)", OBJECTIVES
+    )
     budget: int = option(1_500_000, "training timesteps of one trial")
     n_evaluations: int = option(4, "evaluations per trial (eval_freq = budget // n_evaluations); the last is the value")
     search: list[str] | None = option(None, "dimensions to sample (None: the algorithm's whole search space)")
@@ -64,8 +65,10 @@ class StudyConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         if self.grace_period <= self.heartbeat_interval:
-            raise ValueError(f"grace_period: expected more than heartbeat_interval ({self.heartbeat_interval} s), "
-                             f"got {self.grace_period}")
+            raise ValueError(
+                f"grace_period: expected more than heartbeat_interval ({self.heartbeat_interval} s), "
+                f"got {self.grace_period}"
+            )
         if self.budget // self.n_evaluations < 1:
             raise ValueError(f"n_evaluations: {self.n_evaluations} evaluations do not fit a budget of {self.budget}")
         if not isinstance(self.train, dict):
@@ -79,8 +82,9 @@ class StudyConfig:
         """The TrainConfig of one trial: the ``train`` section, then the sampled ``params``, then the budget."""
         values = dict(self.train)
         values.update(params)
-        values.update(algo=self.algo, total_timesteps=self.budget, eval_freq=self.budget // self.n_evaluations,
-                      log_dir=log_dir)
+        values.update(
+            algo=self.algo, total_timesteps=self.budget, eval_freq=self.budget // self.n_evaluations, log_dir=log_dir
+        )
         return config_from_dict(TrainConfig, values, "train")
 
     def as_dict(self) -> dict[str, Any]:
