@@ -98,3 +98,16 @@ def test_vec_env_rows_are_the_encoded_observations_of_the_same_layouts():
         encoded_vec.step(actions)[0], AssignmentEncoding(4, 4, 3).encode(spec_vec.step(actions)[0])
     )
     assert encoded_vec.get_attr("n_uavs") == [4] * 8
+
+
+def test_worker_processes_give_the_same_encoded_and_shielded_rows():
+    rows = {}
+    for num_cpus in (0, 2):
+        vec_env = make_vec_env(
+            4, num_cpus, seed=3, observation_encoding="assignment", shield=True, n_uavs=4, n_threats=3
+        )
+        actions = np.random.default_rng(0).uniform(-1, 1, (16, 2)).astype(np.float32)
+        rows[num_cpus] = (vec_env.reset(), vec_env.step(actions)[0])
+        vec_env.close()
+    for first, second in zip(rows[0], rows[2]):
+        np.testing.assert_array_equal(first, second)
