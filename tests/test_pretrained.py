@@ -16,7 +16,8 @@ from stapp_sb3.pretrained import manifest
 # margin for float differences, and the collision targets of issue 4 where the policy meets them at shipping.
 EXPECTED = {
     "maddpg-n3d2": ("public-n3d2.json", 0.98, 0.0010, 0.0020),
-    "maddpg-n3d2-moving": ("public-n3d2-moving.json", 0.95, 1.0, 1.0),
+    "maddpg-n3d2-moving": ("public-n3d2-moving.json", 0.98, 0.0020, 0.0090),
+    "maddpg-n5d4": ("public-n5d4.json", 0.86, 1.0, 1.0),
 }
 
 

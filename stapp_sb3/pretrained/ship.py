@@ -60,6 +60,7 @@ def ship(
         "timesteps": info.get("timesteps"),
         "wall_seconds": round(info.get("wall_seconds", 0.0), 1),
         "git_revision": info.get("git_revision"),
+        "resumed_at_revisions": info.get("resumed_at_revisions", []),
         "stapp_sb3": info.get("stapp_sb3"),
         "observation_encoding": getattr(model, "observation_encoding", "spec"),
         "safety_filter": "trained behind it" if config.shield else ("added at shipping" if safety_filter else "none"),
