@@ -95,8 +95,9 @@ class SafetyFilter:
         limit = self._share * (distance - self._clearance) / self.dt  # c: the most speed allowed towards each
         velocity = self.max_speed * actions
         for _ in range(SWEEPS):
-            excess = np.maximum(np.einsum("ij,ikj->ik", velocity, unit) - limit, 0.0)  # (n_uavs, n_constraints)
-            velocity = velocity - np.einsum("ik,ikj->ij", excess, unit)
+            # v . n per constraint, (n_uavs, n_constraints); batched matmuls, cheaper than einsum at this size
+            excess = np.maximum((unit @ velocity[:, :, None])[..., 0] - limit, 0.0)
+            velocity = velocity - (excess[:, None, :] @ unit)[:, 0]
         speed = np.hypot(velocity[:, 0], velocity[:, 1])
         velocity *= np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))[:, None]
         return (velocity / self.max_speed).astype(np.float32)

@@ -69,7 +69,7 @@ class AssignmentEncoding:
         others = observations[:, self._entities][:, : 2 * (self.n_uavs - 1)].reshape(m, -1, 2)
         uavs = np.concatenate([np.zeros((m, 1, 2), np.float32), others], axis=1)  # row 0 = me
         offsets = uavs[:, :, None, :] - targets
-        cost = np.sqrt(np.einsum("mutj,mutj->mut", offsets, offsets))  # (M, N_U, N_T) distances
+        cost = np.hypot(offsets[..., 0], offsets[..., 1])  # (M, N_U, N_T) distances
         assigned = [-1] * m
         for row in range(m):
             uav_rows, target_cols = linear_sum_assignment(cost[row])
@@ -95,7 +95,7 @@ class AssignmentEncoding:
         encoded[:, 4:6] = targets[rows, np.maximum(assigned, 0)] * has_target[:, None]
         encoded[:, 6] = has_target
         relative = observations[:, self._entities].reshape(m, -1, 2)  # (M, N_U - 1 + N_D, 2): UAVs, then threats
-        squared = np.einsum("mkj,mkj->mk", relative, relative)
+        squared = relative[..., 0] ** 2 + relative[..., 1] ** 2
         others = np.argsort(squared[:, : self._n_others], axis=1)[:, : self._kept_others]
         threats = self._n_others + np.argsort(squared[:, self._n_others :], axis=1)[:, : self._kept_threats]
         nearest = relative[rows[:, None], np.concatenate([others, threats], axis=1)]
