@@ -212,19 +212,21 @@ def test_replay_buffer_stores_time_limits_as_timeouts():
 
 
 @pytest.mark.expensive
-def test_matd3_trains_to_quality_in_25_minutes(tmp_path):
-    """The default MATD3 at n3d2 reaches TCR >= 0.9 on the generated evaluation set within 25 minutes of wall time
-    (docs/results/learning_n3d2.md: best evaluations 0.92-1.0 within 20 minutes, 2 of 3 seeds on shared cores)."""
+def test_matd3_trains_to_quality_in_20_minutes(shared_dir, tmp_path):
+    """The default MATD3 at n3d2 reaches TCR >= 0.95 on the public set within 20 minutes of wall time and stays
+    there: every evaluation of the last 5 minutes >= 0.9 (docs/results/learning_n3d2.md)."""
     config = config_from_dict(
         TrainConfig,
         {
-            "time_limit": 1500.0,
+            "time_limit": 1200.0,
             "total_timesteps": 50_000_000,
             "eval_freq": 96_000,
+            "eval_scenarios": str(shared_dir / "scenarios" / "public-n3d2.json"),
             "log_dir": str(tmp_path),
             "progress_bar": False,
             "verbose": 0,
         },
     )
-    result = train(config)
-    assert max(entry["tcr"] for entry in result.eval_history) >= 0.9
+    history = train(config).eval_history
+    assert max(entry["tcr"] for entry in history) >= 0.95
+    assert all(entry["tcr"] >= 0.9 for entry in history if entry["wall_seconds"] >= 900)
