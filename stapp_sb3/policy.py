@@ -117,7 +117,10 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
     """
     if spec.endswith(SHIELD_SUFFIX):
         inner = load_policy(spec[: -len(SHIELD_SUFFIX)], env, seed, device)
-        return _import("stapp_sb3.safety:SafetyFilter").for_env(inner, env)
+        safety_filter = _import("stapp_sb3.safety:SafetyFilter")
+        if isinstance(inner, safety_filter):  # a model that already flies behind the filter
+            return inner
+        return safety_filter.for_env(inner, env)
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "classical":

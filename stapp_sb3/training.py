@@ -94,7 +94,7 @@ class TrainConfig:
     share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
     torch_threads: int = option(
-        1, "torch CPU threads (0: torch's default, one per core; 2 x 128 networks run fastest on one)"
+        1, "torch CPU threads (0: torch's default, one per core, which makes runs sharing few cores contend)"
     )
     # Evaluation, checkpoints, logging
     eval_freq: int = option(50_000, "timesteps between evaluations (0: none)")
