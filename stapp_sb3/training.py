@@ -25,6 +25,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.vec_env import VecEnv
 
 from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, save_yaml
@@ -179,8 +180,26 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     return {"maddpg": MADDPG, "matd3": MATD3}[algo]
 
 
-def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
-    """The algorithm of ``config.algo`` on ``env``, every hyperparameter passed explicitly."""
+# Hyperparameters a resumed run takes from its (possibly overridden) config rather than from the checkpoint; the
+# others fix the networks' or the replay buffer's shape.
+RESUMABLE = (
+    "learning_rate",
+    "critic_learning_rate",
+    "learning_starts",
+    "batch_size",
+    "tau",
+    "gamma",
+    "train_freq",
+    "gradient_steps",
+    "action_noise",
+    "policy_delay",
+    "target_policy_noise",
+    "target_noise_clip",
+)
+
+
+def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
+    """The keyword arguments of ``config.algo``'s constructor, every hyperparameter explicit."""
     common: dict[str, Any] = dict(
         learning_rate=config.learning_rate,
         buffer_size=config.buffer_size,
@@ -206,13 +225,17 @@ def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
         share_actor=config.share_actor,
         share_critic=config.share_critic,
     )
-    keywords = {
+    return {
         "td3": {**common, **smoothing},
         "ddpg": common,
         "matd3": {**common, **smoothing, **multi_agent},
         "maddpg": {**common, **multi_agent},
     }[config.algo]
-    model = algorithm_class(config.algo)("MlpPolicy", env, **keywords)
+
+
+def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
+    """The algorithm of ``config.algo`` on ``env``."""
+    model = algorithm_class(config.algo)("MlpPolicy", env, **algorithm_keywords(config))
     # Saved with the model (SB3 keeps instance attributes in its zip), read back by stapp_sb3.policy.model_policy.
     model.observation_encoding = config.observation_encoding  # type: ignore[attr-defined]
     model.safety_filter = config.shield  # type: ignore[attr-defined]
@@ -453,12 +476,14 @@ def train(
     )
     if resume:
         checkpoint = latest_checkpoint(run_dir)
-        model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device)
-        trained_on = getattr(model, "observation_encoding", "spec")
+        data, _, _ = load_from_zip_file(checkpoint, device="cpu", load_data=True)
+        trained_on = (data or {}).get("observation_encoding", "spec")
         if trained_on != config.observation_encoding:
             raise ValueError(
                 f"observation_encoding: {checkpoint} was trained on {trained_on!r}, not {config.observation_encoding!r}"
             )
+        overrides = {key: value for key, value in algorithm_keywords(config).items() if key in RESUMABLE}
+        model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device, custom_objects=overrides)
         model.safety_filter = config.shield  # type: ignore[attr-defined]  # a resumed run may go on behind the filter
         buffer = run_dir / "checkpoints" / "replay_buffer.pkl"
         if buffer.exists() and config.save_replay_buffer:

@@ -124,6 +124,31 @@ def test_resume_continues_the_step_counter(tmp_path):
     assert info["timesteps"] == 600 and len(info["resumed_at_revisions"]) == 1 and "git_revision" in info
 
 
+def test_resume_applies_overridden_hyperparameters(tmp_path):
+    first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
+    overrides = ["--learning-rate", "0.0002", "--critic-learning-rate", "0.0005", "--exploration-noise", "0.05"]
+    resumed = train(
+        load_train_config(
+            first.run_dir / "config.yaml",
+            {"total_timesteps": 600, "learning_rate": 2e-4, "critic_learning_rate": 5e-4, "exploration_noise": 0.05},
+        ),
+        first.run_dir,
+        resume=True,
+    ).model
+    assert resumed.actor.optimizer.param_groups[0]["lr"] == pytest.approx(2e-4)
+    assert resumed.critic.optimizer.param_groups[0]["lr"] == pytest.approx(5e-4)
+    assert resumed.action_noise._noises[0]._sigma == pytest.approx([0.05, 0.05])  # SB3 vectorizes it over rows
+    assert main(["train", "--resume", str(first.run_dir), "--total-timesteps", "900", *overrides]) == 0
+
+
+def test_resume_refuses_another_observation_encoding(tmp_path):
+    first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
+    before = sorted(path.name for path in first.run_dir.iterdir())
+    with pytest.raises(ValueError, match="observation_encoding: .* was trained on 'assignment', not 'spec'"):
+        train(load_train_config(first.run_dir / "config.yaml", {"observation_encoding": "spec"}), first.run_dir, True)
+    assert sorted(path.name for path in first.run_dir.iterdir()) == before
+
+
 def test_interrupt_saves_a_checkpoint(tmp_path):
     from stable_baselines3.common.callbacks import BaseCallback
 
