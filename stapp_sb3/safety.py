@@ -8,7 +8,9 @@ and R the contact distance (r_U + r_D, or 2 r_U), the command v must satisfy
 
 (for UAV pairs each UAV takes half of the gap, c / 2, since the other filters too). Violated constraints are removed
 by projection, all at once and repeated a few sweeps (Jacobi iterations); inactive constraints (v . n <= c) change
-nothing, so away from obstacles the policy's action passes through untouched.
+nothing, so away from obstacles the policy's action passes through untouched. The projected command then gets back
+the speed that was asked for and is projected again, so that a UAV steered into a disc slides along its edge rather
+than stopping at it.
 
 ``SafetyFilter`` wraps a policy (``stapp evaluate --policy NAME+shield``); ``ShieldedActions`` puts the same filter
 inside a parallel env, so that a policy can be trained with it in the loop (``stapp train --shield``): the critic
@@ -55,6 +57,7 @@ class SafetyFilter:
         self.dt = dt
         start = 4 + 2 * n_targets
         self._others = slice(start, start + 2 * (n_uavs - 1))
+        self._n_others = n_uavs - 1
         self._threats = slice(start + 2 * (n_uavs - 1), start + 2 * (n_uavs - 1) + 2 * n_threats)
         # Per constraint column: contact distance + margin, and the share of the gap this UAV may close.
         self._clearance = np.array([2 * sizes["agent"]] * (n_uavs - 1) + [sizes["agent"] + sizes["threat"]] * n_threats)
@@ -76,6 +79,15 @@ class SafetyFilter:
             )
         return self.filter(observations, self.policy.act(observations))
 
+    @staticmethod
+    def _project(velocity: np.ndarray, unit: np.ndarray, limit: np.ndarray) -> np.ndarray:
+        """Remove the excess of v . n over each limit c, all constraints at once, ``SWEEPS`` times."""
+        for _ in range(SWEEPS):
+            # v . n per constraint, (n_uavs, n_constraints); batched matmuls, cheaper than einsum at this size
+            excess = np.maximum((unit @ velocity[:, :, None])[..., 0] - limit, 0.0)
+            velocity = velocity - (excess[:, None, :] @ unit)[:, 0]
+        return velocity
+
     def filter(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``actions`` (n_uavs, 2) made safe for the UAVs whose observations are ``observations``."""
         actions = np.asarray(actions, dtype=np.float64)
@@ -94,10 +106,21 @@ class SafetyFilter:
         unit = towards / distance[..., None]
         limit = self._share * (distance - self._clearance) / self.dt  # c: the most speed allowed towards each
         velocity = self.max_speed * actions
-        for _ in range(SWEEPS):
-            # v . n per constraint, (n_uavs, n_constraints); batched matmuls, cheaper than einsum at this size
-            excess = np.maximum((unit @ velocity[:, :, None])[..., 0] - limit, 0.0)
-            velocity = velocity - (excess[:, None, :] @ unit)[:, 0]
+        asked = np.hypot(velocity[:, 0], velocity[:, 1])
+        velocity = self._project(velocity, unit, limit)
+        # Slide: give the projected command back the speed asked for, then project again, so a UAV whose command
+        # points into a disc moves along its edge instead of stopping there (which deadlocks a policy that insists).
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        velocity = self._project(velocity * (asked / np.maximum(speed, 1e-9))[:, None], unit, limit)
+        # Where the sweeps have not converged on a UAV pair, shrink the command until its UAV constraints hold
+        # (v = 0 satisfies them while the UAVs are apart), so two filtered UAVs never fly into each other. Threat
+        # constraints are left to the sliding projection: shrinking there too stops UAVs at disc edges (measured:
+        # TCR 0.98 -> 0.96 at N = 3 for CPBAT 0.03% -> 0).
+        if self._n_others:
+            pairs, pair_limit = unit[:, : self._n_others], limit[:, : self._n_others]
+            towards_speed = (pairs @ velocity[:, :, None])[..., 0]  # v . n, (n_uavs, n_uavs - 1)
+            room = np.maximum(pair_limit, 0.0) / np.maximum(towards_speed, 1e-12)
+            velocity *= np.minimum(1.0, np.where(towards_speed > pair_limit, room, 1.0).min(axis=1))[:, None]
         speed = np.hypot(velocity[:, 0], velocity[:, 1])
         velocity *= np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))[:, None]
         return (velocity / self.max_speed).astype(np.float32)

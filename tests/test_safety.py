@@ -103,3 +103,15 @@ def test_shielded_env_keeps_the_env_errors():
 def test_shield_suffix_on_a_policy_already_behind_the_filter_adds_nothing():
     policy = load_policy("maddpg-n3d2+shield", mutapp_v0.parallel_env())
     assert isinstance(policy, SafetyFilter) and not isinstance(policy.policy, SafetyFilter)
+
+
+def test_a_uav_steered_into_a_threat_slides_along_its_edge():
+    env = mutapp_v0.parallel_env(n_uavs=1, n_targets=1, n_threats=1)
+    scenario = {"agents": [[0.0, -0.2105]], "targets": [[0.0, 0.6]], "threats": [[0.0, 0.0]]}  # at the filter's edge
+    observations, _ = env.reset(options={"scenario": scenario})
+    into_the_threat = np.array([[0.05, 1.0]], dtype=np.float32) / np.hypot(0.05, 1.0)  # almost straight at its centre
+    filtered = SafetyFilter.for_env(None, env).filter(observations["uav_0"][None], into_the_threat)
+    assert np.hypot(*filtered[0]) > 0.99  # about the speed asked for, not a stop
+    assert filtered[0, 0] > 0.9  # mostly along the edge, to the side the command leaned to
+    next_position = np.array([0.0, -0.2105]) + filtered[0] * env.unwrapped.max_speed * env.unwrapped.dt
+    assert np.hypot(*next_position) >= 0.05 + 0.15
