@@ -66,7 +66,7 @@ class AssignmentEncoding:
         """(M,) index of each row's assigned target, -1 for none."""
         m = observations.shape[0]
         targets = observations[:, self._targets].reshape(m, 1, self.n_targets, 2)
-        others = observations[:, self._entities][:, : 2 * (self.n_uavs - 1)].reshape(m, -1, 2)
+        others = observations[:, self._entities.start : self._entities.start + 2 * self._n_others].reshape(m, -1, 2)
         uavs = np.concatenate([np.zeros((m, 1, 2), np.float32), others], axis=1)  # row 0 = me
         offsets = uavs[:, :, None, :] - targets
         cost = np.hypot(offsets[..., 0], offsets[..., 1])  # (M, N_U, N_T) distances
