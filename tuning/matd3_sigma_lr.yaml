@@ -1,9 +1,10 @@
-# Evidence study (docs/tuning.md): sigma and the actor/critic learning rates of MATD3 at N=3, ~80 s per trial on
-# 2 shared CPU cores. Everything else keeps TrainConfig's defaults (gamma 0.95, tau 0.01, batch 256, noise 0.2).
+# Evidence study (docs/tuning.md): sigma and the actor/critic learning rates of MATD3 at N=3 (on the assignment
+# encoding, the default), ~3-4 min per complete trial on 2 shared CPU cores. Everything else keeps TrainConfig's
+# defaults (gamma 0.95, tau 0.01, batch 256, noise 0.2). At this budget the default settings reach TCR 0.3-0.5.
 algo: matd3
 objective: tcr
-budget: 144000           # 6,000 vector steps of 8 envs x 3 UAVs
-n_evaluations: 3
+budget: 240000           # 10,000 vector steps of 8 envs x 3 UAVs
+n_evaluations: 2
 search: [sigma, learning_rate, critic_learning_rate]
 sampler: tpe
 n_startup_trials: 10
