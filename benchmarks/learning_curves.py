@@ -56,13 +56,18 @@ def on_grid(run: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
     return np.where(index >= 0, values[np.clip(index, 0, None)], np.nan)
 
 
-def summary_row(label: str, runs: list[list[dict]], window: float) -> str:
-    """Final TCR, the mean TCR over the last ``window`` of wall time (steadiness), and final collision rates."""
+def summary_row(label: str, runs: list[list[dict]], window: float, threshold: float) -> str:
+    """Wall time to the first TCR >= ``threshold``, final TCR, the mean and the least TCR over the last ``window``
+    of wall time (steadiness), and final collision rates."""
     finals = [run[-1] for run in runs]
-    late = [np.mean([e["tcr"] for e in run if e["wall_seconds"] >= run[-1]["wall_seconds"] - window]) for run in runs]
+    reached = [next((e["wall_seconds"] for e in run if e["tcr"] >= threshold), np.nan) / 60 for run in runs]
+    late_runs = [[e["tcr"] for e in run if e["wall_seconds"] >= run[-1]["wall_seconds"] - window] for run in runs]
+    late = [np.mean(values) for values in late_runs]
     cells = [
+        " / ".join("never" if np.isnan(minutes) else f"{minutes:.1f}" for minutes in reached),
         f"{np.mean([f['tcr'] for f in finals]):.3f} ± {np.std([f['tcr'] for f in finals]):.3f}",
         f"{np.mean(late):.3f} ± {np.std(late):.3f}",
+        f"{min(min(values) for values in late_runs):.2f}",
         f"{np.mean([max(e['tcr'] for e in run) for run in runs]):.3f}",
         f"{100 * np.mean([f['cpbaa'] for f in finals]):.3f}%",
         f"{100 * np.mean([f['cpbat'] for f in finals]):.3f}%",
@@ -76,6 +81,7 @@ def main() -> None:
     parser.add_argument("--group", action="append", required=True, metavar="LABEL=GLOB", help="runs of one curve")
     parser.add_argument("--out", type=Path, required=True, help="PNG to write")
     parser.add_argument("--window", type=float, default=300.0, help="seconds of the late-training average")
+    parser.add_argument("--threshold", type=float, default=0.95, help="TCR whose first wall time is reported")
     args = parser.parse_args()
     groups = {label: load_group(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
 
@@ -101,12 +107,12 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out, dpi=100)
     print(
-        f"| group | runs | final TCR | TCR over the last {args.window:.0f} s | best TCR | final CPBAA | final CPBAT |"
-        " wall s |"
+        f"| group | runs | minutes to TCR >= {args.threshold} (each run) | final TCR | TCR over the last"
+        f" {args.window:.0f} s | least TCR in it | best TCR | final CPBAA | final CPBAT | wall s |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for label, runs in groups.items():
-        print(summary_row(label, runs, args.window))
+        print(summary_row(label, runs, args.window, args.threshold))
     print(f"wrote {args.out}")
 
 
