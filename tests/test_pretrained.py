@@ -18,6 +18,7 @@ EXPECTED = {
     "maddpg-n3d2": ("public-n3d2.json", 0.98, 0.0010, 0.0020),
     "maddpg-n3d2-moving": ("public-n3d2-moving.json", 0.98, 0.0020, 0.0090),
     "maddpg-n5d4": ("public-n5d4.json", 0.86, 1.0, 1.0),
+    "td3-n5d4": ("public-n5d4.json", 0.96, 0.0020, 1.0),
 }
 
 
@@ -38,6 +39,13 @@ def test_shipped_policy_quality(shared_dir, name):
     result = evaluate(policy, scenarios, env_config)
     assert result.summary["tcr"] >= minimum_tcr
     assert result.summary["cpbaa"] <= most_cpbaa and result.summary["cpbat"] <= most_cpbat
+
+
+def test_a_parameter_shared_policy_flies_twice_as_many_uavs(shared_dir):
+    scenarios = load_scenarios(shared_dir / "scenarios" / "public-n10d4.json")
+    env_config = scenario_env_config(scenarios)
+    result = evaluate(load_policy("td3-n5d4", raw_env(**env_config)), scenarios, env_config)
+    assert result.summary["tcr"] >= 0.95 and result.summary["cpbaa"] <= 0.0020
 
 
 def test_a_model_for_another_world_is_refused():
