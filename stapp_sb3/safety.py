@@ -141,10 +141,11 @@ class ShieldedActions(BaseParallelWrapper):
         return self._observations, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        agents = [agent for agent in self.env.agents if agent in actions]
-        if len(agents) == len(self.env.agents):  # else the env's own checks name what is missing
+        agents = self.env.agents
+        # Malformed action dicts go to the env unfiltered, whose checks name the agent and what is wrong.
+        if all(agent in actions and np.shape(actions[agent]) == (2,) for agent in agents):
             rows = np.stack([np.asarray(actions[agent], dtype=np.float32) for agent in agents])
-            if rows.shape == (len(agents), 2) and np.isfinite(rows).all():
+            if np.isfinite(rows).all():
                 observations = np.stack([self._observations[agent] for agent in agents])
                 actions = dict(zip(agents, self.shield.filter(observations, rows)))
         self._observations, *rest = self.env.step(actions)

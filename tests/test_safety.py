@@ -98,6 +98,8 @@ def test_shielded_env_keeps_the_env_errors():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="uav_0"):
         env.step({"uav_0": np.array([np.nan, 0.0]), "uav_1": np.zeros(2), "uav_2": np.zeros(2)})
+    with pytest.raises(ValueError, match=r"uav_1.*\(3,\)"):
+        env.step({"uav_0": np.zeros(2), "uav_1": np.zeros(3), "uav_2": np.zeros(2)})
 
 
 def test_shield_suffix_on_a_policy_already_behind_the_filter_adds_nothing():
