@@ -297,10 +297,11 @@ class MADDPGPolicy(BasePolicy):
         rows = observations.shape[0]
         if observations.ndim != 2 or rows % self.n_agents:
             raise ValueError(f"observation: {rows} rows is not a multiple of n_agents={self.n_agents}")
-        if observations.shape[1] != self.observation_space.shape[0]:
+        obs_dim = int(np.prod(self.observation_space.shape or ()))
+        if observations.shape[1] != obs_dim:
             raise ValueError(
                 f"observation: rows of size {observations.shape[1]}, but the model reads observations of size "
-                f"{self.observation_space.shape[0]} (is it trained on an observation encoding?)"
+                f"{obs_dim} (is it trained on an observation encoding?)"
             )
         joint = np.ascontiguousarray(observations, dtype=np.float32).reshape(rows // self.n_agents, self.n_agents, -1)
         actions = self.actor.forward_numpy(joint)
