@@ -173,3 +173,9 @@ def test_rows_must_be_a_multiple_of_the_agents():
     model = MADDPG("MlpPolicy", small_env(), **SMALL)
     with pytest.raises(ValueError, match="multiple of n_agents"):
         model.predict(np.zeros((4, model.observation_space.shape[0]), dtype=np.float32))
+
+
+def test_predict_names_the_observation_size_it_reads():
+    model = MATD3("MlpPolicy", small_env(), **SMALL)
+    with pytest.raises(ValueError, match="rows of size 25, but the model reads observations of size 18"):
+        model.predict(np.zeros((3, 25), np.float32))
