@@ -96,8 +96,9 @@ def reproduce_table1(
     """Sigma sweep at N=3; writes table1.md, table1.json and table1.png; returns the markdown."""
     base = base or TrainConfig()
     started = time.monotonic()
-    results = {sigma: _runs(base, budget, seeds, out_dir / "runs", {"sigma": sigma}) for sigma in sigmas}
-    classical = classical_summary(run_config(base, budget, out_dir / "runs"))
+    runs_dir = Path(base.log_dir) / "reproduce" / "table1"  # run folders (models, logs) stay out of the docs
+    results = {sigma: _runs(base, budget, seeds, runs_dir, {"sigma": sigma}) for sigma in sigmas}
+    classical = classical_summary(run_config(base, budget, runs_dir))
     lines = [
         f"# Table 1 reproduced: sigma at N=3 ({base.algo}, {budget} timesteps per run, {seeds} seeds)",
         "",
@@ -179,9 +180,9 @@ def reproduce_scaling(
     """N = 3, 4, 5 at sigma 0.1: curves of reward, CPBAA, CPBAT, TCR and time to convergence (Figs. 7-9)."""
     base = base or TrainConfig()
     started = time.monotonic()
+    runs_dir = Path(base.log_dir) / "reproduce" / "scaling"  # run folders (models, logs) stay out of the docs
     results = {
-        n: _runs(base, budget, seeds, out_dir / "runs", {"n_uavs": n, "n_threats": threats_for(n), "sigma": 0.1})
-        for n in sizes
+        n: _runs(base, budget, seeds, runs_dir, {"n_uavs": n, "n_threats": threats_for(n), "sigma": 0.1}) for n in sizes
     }
     lines = [
         f"# Scaling reproduced: N = {', '.join(map(str, sizes))} at sigma 0.1 ({base.algo}, {budget} timesteps, "

@@ -12,19 +12,22 @@ TINY = dict(n_envs=1, learning_starts=60, batch_size=16, net_arch=[8, 8], eval_e
 
 
 def test_table1_files(tmp_path):
-    base = config_from_dict(TrainConfig, TINY)
-    markdown = reproduce_table1(tmp_path, budget=200, seeds=2, base=base, sigmas=(0.0, 0.1), command="test")
+    base = config_from_dict(TrainConfig, {**TINY, "log_dir": str(tmp_path / "logs")})
+    markdown = reproduce_table1(tmp_path / "docs", budget=200, seeds=2, base=base, sigmas=(0.0, 0.1), command="test")
     rows = [line for line in markdown.splitlines() if line.startswith("| 0.")]
     assert [row.split("|")[1].strip() for row in rows] == ["0.0", "0.1"]
     assert f"{100 * PAPER_TABLE1[0.1][2]:.2f}%" in rows[1] and "classical planner" in markdown
-    document = json.loads((tmp_path / "table1.json").read_text())
+    document = json.loads((tmp_path / "docs" / "table1.json").read_text())
     assert set(document["results"]) == {"0.0", "0.1"} and len(document["results"]["0.1"]) == 2
     assert document["results"]["0.0"][0]["history"][-1]["timesteps"] >= 200  # the budget was trained
-    assert (tmp_path / "table1.png").stat().st_size > 0
+    assert (tmp_path / "docs" / "table1.png").stat().st_size > 0
+    # The run folders go under the config's log_dir, not into the docs folder.
+    assert len(list((tmp_path / "logs" / "reproduce" / "table1").iterdir())) == 4
+    assert sorted(path.name for path in (tmp_path / "docs").iterdir()) == ["table1.json", "table1.md", "table1.png"]
 
 
 def test_scaling_files(tmp_path):
-    base = config_from_dict(TrainConfig, TINY)
+    base = config_from_dict(TrainConfig, {**TINY, "log_dir": str(tmp_path / "logs")})
     markdown = reproduce_scaling(tmp_path, budget=100, seeds=1, base=base, sizes=(2, 3), command="test")
     assert "| 2 | 1 |" in markdown and "| 3 | 2 |" in markdown  # N_U and its N_D = N_U - 1
     assert (tmp_path / "scaling.png").stat().st_size > 0
