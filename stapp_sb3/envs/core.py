@@ -7,7 +7,6 @@ callbacks and MCAP logging read them from there.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -73,17 +72,11 @@ class StepTerms(NamedTuple):
     task_complete: bool
 
 
-# Column kinds of a StepRules distance matrix.
-_TARGET, _UAV, _THREAT = 0, 1, 2
-
-
 class StepRules:
     """The spec's distance thresholds laid over the columns of a UAV-to-entity distance matrix.
 
     Row i holds UAV i's distances to ``[targets, the other UAVs (in index order, skipping i), threats]``, the order
-    of the observation. Built once per configuration. A step compares the whole matrix with the thresholds once,
-    then visits in Python only the few pairs closer than a threshold (most steps have none): at the task's sizes
-    that is cheaper than whole-matrix numpy for each term, whose calls cost more than their arithmetic.
+    of the observation. Built once per configuration, so that a step costs a handful of whole-matrix operations.
     """
 
     def __init__(
@@ -96,23 +89,32 @@ class StepRules:
         target_radius: float = TARGET_RADIUS,
         threat_radius: float = THREAT_RADIUS,
     ) -> None:
-        if not sigma >= 0:
+        if sigma < 0:
             raise ValueError(f"sigma: expected a non-negative number, got {sigma!r}")
         if n_targets < 1:
             raise ValueError(f"n_targets: expected at least one target, got {n_targets}")
-        self.n_uavs = n_uavs
         self.n_targets = n_targets
         self.target_radius = target_radius
-        # Per kind: the distance below which a pair matters (the target radius for coverage, the outer radius of
-        # the critical ring otherwise) and the real-collision distance (eq. 5; none for targets).
-        attention = {_TARGET: target_radius, _UAV: 2 * uav_radius + sigma, _THREAT: uav_radius + threat_radius + sigma}
-        contact = {_TARGET: -math.inf, _UAV: 2 * uav_radius, _THREAT: uav_radius + threat_radius}
-        kinds = [_TARGET] * n_targets + [_UAV] * (n_uavs - 1) + [_THREAT] * n_threats
-        self.columns = [(kind, attention[kind], contact[kind]) for kind in kinds]
-        self.n_columns = len(kinds)
-        # (n_uavs, n_columns) thresholds, the same on every row (a whole matrix compares faster than a broadcast
-        # row). As sigma >= 0, real collisions lie inside them.
-        self.attention = np.tile([attention[kind] for kind in kinds], (n_uavs, 1))
+        n_others = n_uavs - 1
+        # Per column: the outer radius of the critical ring and the real-collision distance (eq. 5). -inf marks
+        # the target columns, which never count: d - (-inf) = inf, and d < -inf is False.
+        self.rings = np.array(
+            [-np.inf] * n_targets
+            + [2 * uav_radius + sigma] * n_others
+            + [uav_radius + threat_radius + sigma] * n_threats
+        )
+        self.contact_distances = np.array(
+            [-np.inf] * n_targets + [2 * uav_radius] * n_others + [uav_radius + threat_radius] * n_threats
+        )
+        # (n_uavs, n_columns): the rings, plus the target radius on the target columns. No distance below these
+        # means a step with no penalty, no collision and no coverage, the common case. As sigma >= 0, real
+        # collisions lie inside the rings. (A whole matrix compares faster than a broadcast row.)
+        self.attention = np.tile(np.where(np.isinf(self.rings), target_radius, self.rings), (n_uavs, 1))
+        # (n_columns, 2) column selector: a product with it sums the UAV columns and the threat columns at once.
+        self.by_kind = np.zeros((n_targets + n_others + n_threats, 2))
+        self.by_kind[n_targets : n_targets + n_others, 0] = 1
+        self.by_kind[n_targets + n_others :, 1] = 1
+        self._zeros = np.zeros(n_uavs)
         self._uncovered = np.full(n_targets, -1)
 
     def terms(self, distances: np.ndarray) -> StepTerms:
@@ -120,38 +122,18 @@ class StepRules:
 
         :param distances: (n_uavs, n_columns) centre distances from each UAV to ``[targets, other UAVs, threats]``
         """
+        uav_to_target = distances[:, : self.n_targets]
         # ufunc reductions are called directly: ndarray.sum/min add a Python layer that costs more than these sums.
         # Algorithm 1: r1 = -sum_j min_i d(U_i, T_j), shared by all UAVs.
-        r1 = -float(np.add.reduce(np.minimum.reduce(distances[:, : self.n_targets], axis=0)))
-        n_uavs = self.n_uavs
-        r2, r3 = [0.0] * n_uavs, [0.0] * n_uavs
-        uav_collisions, threat_collisions = [0] * n_uavs, [0] * n_uavs
-        close = (distances < self.attention).ravel().nonzero()[0]
-        if not len(close):  # nothing inside a ring nor a target: the common case
-            return StepTerms(r1, r2, r3, uav_collisions, threat_collisions, 0, 0, self._uncovered.copy(), False)
+        r1 = -float(np.add.reduce(np.minimum.reduce(uav_to_target, axis=0)))
+        if not np.count_nonzero(distances < self.attention):  # nothing inside a ring nor a target: the common case
+            zeros = self._zeros.tolist()
+            return StepTerms(r1, zeros, zeros, [0] * len(zeros), [0] * len(zeros), 0, 0, self._uncovered.copy(), False)
         # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij), r3_i = -sum_k max(0, r_U + r_D
-        # + sigma - d_ik): the sums of d - ring over the pairs inside a ring. Pairs are visited row by row, so the
-        # nearest coverer of a target is the first one found at its distance (the lowest index on a tie).
-        nearest: dict[int, tuple[float, int]] = {}  # covered target -> (distance, UAV) of its nearest coverer
-        for index, distance in zip(close.tolist(), distances.ravel()[close].tolist()):
-            uav, column = divmod(index, self.n_columns)
-            kind, ring, contact = self.columns[column]
-            if kind == _TARGET:
-                if column not in nearest or distance < nearest[column][0]:
-                    nearest[column] = (distance, uav)
-            elif kind == _UAV:
-                r2[uav] += distance - ring
-                uav_collisions[uav] += int(distance < contact)
-            else:
-                r3[uav] += distance - ring
-                threat_collisions[uav] += int(distance < contact)
-        if len(nearest) == self.n_targets:  # every target has a coverer: is there a one-to-one assignment?
-            uav_to_target = distances[:, : self.n_targets]
-            covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
-        else:
-            covered_by, task_complete = self._uncovered.copy(), False
-            for target, (_, uav) in nearest.items():
-                covered_by[target] = uav
+        # + sigma - d_ik), as sums of min(0, d - ring): (n_uavs, n_columns) @ (n_columns, 2) -> [r2, r3].
+        r2, r3 = (np.minimum(0.0, distances - self.rings) @ self.by_kind).T.tolist()
+        uav_collisions, threat_collisions = ((distances < self.contact_distances) @ self.by_kind).T.astype(int).tolist()
+        covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
         return StepTerms(
             r1,
             r2,
