@@ -14,6 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from stapp_sb3.arrival import ArrivalHold
 from stapp_sb3.envs.encoding import AssignmentEncoding, make_encoding
 from stapp_sb3.pretrained import PRETRAINED_DIR
 
@@ -64,17 +65,32 @@ class ModelPolicy:
 
     :param encoding: applied to the env's observations first (the ``observation_encoding`` the model was trained
         with, ``stapp_sb3.envs.encoding``); None: the model reads the env's observations as they are
+    :param arrival: caps the model's actions where a UAV reaches its target (``stapp_sb3.arrival``); needs the
+        assignment encoding, whose assigned targets it reads
     """
 
-    def __init__(self, model: Any, name: str, encoding: AssignmentEncoding | None = None) -> None:
+    def __init__(
+        self,
+        model: Any,
+        name: str,
+        encoding: AssignmentEncoding | None = None,
+        arrival: ArrivalHold | None = None,
+    ) -> None:
+        if arrival is not None and encoding is None:
+            raise ValueError(f"{name}: arrival_radius needs the assignment observation encoding (the model reads spec)")
         self.model = model
         self.name = name
         self.encoding = encoding
+        self.arrival = arrival
 
     @classmethod
-    def for_env(cls, model: Any, name: str, env: Any) -> ModelPolicy:
-        """The model with the observation encoding it records (``model.observation_encoding``, "spec" if none)."""
-        return cls(model, name, make_encoding(getattr(model, "observation_encoding", "spec"), env))
+    def for_env(cls, model: Any, name: str, env: Any, arrival_radius: float | None = None) -> ModelPolicy:
+        """The model with the observation encoding it records (``model.observation_encoding``, "spec" if none) and
+        the arrival hold of ``arrival_radius`` (None: the one the model records, ``model.arrival_radius``; 0: off)."""
+        if arrival_radius is None:
+            arrival_radius = getattr(model, "arrival_radius", 0.0)
+        arrival = ArrivalHold.for_env(arrival_radius, env.unwrapped) if arrival_radius else None
+        return cls(model, name, make_encoding(getattr(model, "observation_encoding", "spec"), env), arrival)
 
     def reset(self) -> None:
         pass
@@ -83,6 +99,8 @@ class ModelPolicy:
         if self.encoding is not None:
             observations = self.encoding.encode(observations)
         actions, _ = self.model.predict(observations, deterministic=True)
+        if self.arrival is not None:
+            actions = self.arrival.cap(actions, observations)
         return actions
 
 
@@ -109,25 +127,31 @@ def shipped_policies() -> dict[str, Path]:
     return {path.stem: path for path in sorted(PRETRAINED_DIR.glob("*.zip"))}
 
 
-def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") -> Policy:
+def load_policy(
+    spec: str, env: Any, seed: int | None = 0, device: str = "cpu", arrival_radius: float | None = None
+) -> Policy:
     """Resolve a policy SPEC: ``random``, ``classical``, a shipped name, ``ALGO:PATH`` or a model PATH.
 
     :param env: the MUTAPP env (``raw_env``) the policy will fly; the classical planner takes its geometry
+    :param arrival_radius: a model's arrival hold (``stapp_sb3.arrival``; None: the one the model records, 0: off)
     A ``+shield`` suffix (``maddpg-n3d2+shield``) wraps the policy in ``stapp_sb3.safety.SafetyFilter``.
     """
     if spec.endswith(SHIELD_SUFFIX):
-        inner = load_policy(spec[: -len(SHIELD_SUFFIX)], env, seed, device)
+        inner = load_policy(spec[: -len(SHIELD_SUFFIX)], env, seed, device, arrival_radius)
         safety_filter = _import("stapp_sb3.safety:SafetyFilter")
         if isinstance(inner, safety_filter):  # a model that already flies behind the filter
             return inner
         return safety_filter.for_env(inner, env)
+    if spec in ("random", "classical") and arrival_radius is not None:
+        raise ValueError(f"--arrival-radius: applies to trained models only, not to the {spec} policy")
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "classical":
         return _import("stapp_sb3.planners:ClassicalPlanner").for_env(env)
     shipped = shipped_policies()
     if spec in shipped:
-        return model_policy(algorithm_of(shipped[spec]).load(shipped[spec], device=device), spec, env)
+        model = algorithm_of(shipped[spec]).load(shipped[spec], device=device)
+        return model_policy(model, spec, env, arrival_radius)
     prefix, _, rest = spec.partition(":")
     if rest and prefix in ALGORITHM_BY_PREFIX:
         algorithm, path = _import(ALGORITHM_BY_PREFIX[prefix]), rest
@@ -139,14 +163,15 @@ def load_policy(spec: str, env: Any, seed: int | None = 0, device: str = "cpu") 
         algorithm = algorithm_of(path)
     if not Path(path).is_file():
         raise ValueError(f"--policy {spec!r}: no such model file {path!r}")
-    return model_policy(algorithm.load(path, device=device), spec, env)
+    return model_policy(algorithm.load(path, device=device), spec, env, arrival_radius)
 
 
-def model_policy(model: Any, spec: str, env: Any) -> Policy:
-    """``model`` flying ``env`` as it was trained to: with its observation encoding, and behind the safety filter
-    if it was trained with one in the loop (``model.safety_filter``). Refused if trained for another world (its
-    observation size after its encoding, or its number of UAVs)."""
-    policy = ModelPolicy.for_env(model, spec, env)
+def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None = None) -> Policy:
+    """``model`` flying ``env`` as it was trained to: with its observation encoding, its arrival hold
+    (``model.arrival_radius``, unless ``arrival_radius`` overrides it) and behind the safety filter if it records
+    one (``model.safety_filter``). Refused if trained for another world (its observation size after its encoding,
+    or its number of UAVs)."""
+    policy = ModelPolicy.for_env(model, spec, env, arrival_radius)
     model_shape = model.observation_space.shape
     if policy.encoding is None:
         env_shape = env.observation_space(env.possible_agents[0]).shape

@@ -7,10 +7,13 @@ and R the contact distance (r_U + r_D, or 2 r_U), the command v must satisfy
     d - (v . n) dt >= R + margin        i.e.  v . n <= (d - R - margin) / dt =: c
 
 (for UAV pairs each UAV takes half of the gap, c / 2, since the other filters too). Violated constraints are removed
-by projection, all at once and repeated a few sweeps (Jacobi iterations); inactive constraints (v . n <= c) change
+by projection, all at once and repeated until none is violated (Jacobi iterations, at most ``SWEEPS``); inactive constraints (v . n <= c) change
 nothing, so away from obstacles the policy's action passes through untouched. The projected command then gets back
 the speed that was asked for and is projected again, so that a UAV steered into a disc slides along its edge rather
-than stopping at it.
+than stopping at it. A UAV keeps the way round a threat it first slid (its turn, remembered per threat until it is
+one step clear of that disc): a policy that steers at a threat's centre, its target right behind it, otherwise
+slides one way and back the next step, and stays there for the rest of the episode (7 of the 9 failures of
+``maddpg-n3d2`` on 500 generated layouts).
 
 ``SafetyFilter`` wraps a policy (``stapp evaluate --policy NAME+shield``); ``ShieldedActions`` puts the same filter
 inside a parallel env, so that a policy can be trained with it in the loop (``stapp train --shield``): the critic
@@ -26,7 +29,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from stapp_sb3.policy import Policy
 
-SWEEPS = 3
+SWEEPS = 10
 
 
 class SafetyFilter:
@@ -63,12 +66,15 @@ class SafetyFilter:
         self._clearance = np.array([2 * sizes["agent"]] * (n_uavs - 1) + [sizes["agent"] + sizes["threat"]] * n_threats)
         self._clearance = self._clearance + margin
         self._share = np.array([0.5] * (n_uavs - 1) + [1.0] * n_threats)
+        self._turns: np.ndarray | None = None  # (n_uavs, n_threats): +1 anticlockwise, -1 clockwise, 0 not sliding
 
     @classmethod
     def for_env(cls, policy: Policy | None, env: object, margin: float = 0.01) -> SafetyFilter:
         return cls(policy, env.n_uavs, env.n_targets, env.n_threats, env.sizes, env.max_speed, env.dt, margin)  # type: ignore[attr-defined]
 
     def reset(self) -> None:
+        """Forget the turns (call it at the start of every episode)."""
+        self._turns = None
         if self.policy is not None:
             self.policy.reset()
 
@@ -81,12 +87,63 @@ class SafetyFilter:
 
     @staticmethod
     def _project(velocity: np.ndarray, unit: np.ndarray, limit: np.ndarray) -> np.ndarray:
-        """Remove the excess of v . n over each limit c, all constraints at once, ``SWEEPS`` times."""
+        """Remove the excess of v . n over each limit c, all constraints at once, until none is left (at most
+        ``SWEEPS`` times: a UAV wedged between two discs needs several, a free one none)."""
         for _ in range(SWEEPS):
             # v . n per constraint, (n_uavs, n_constraints); batched matmuls, cheaper than einsum at this size
             excess = np.maximum((unit @ velocity[:, :, None])[..., 0] - limit, 0.0)
+            if not excess.any():
+                break
             velocity = velocity - (excess[:, None, :] @ unit)[:, 0]
         return velocity
+
+    def _keep_turns(
+        self,
+        slid: np.ndarray,
+        asked: np.ndarray,
+        commanded: np.ndarray,
+        unit: np.ndarray,
+        limit: np.ndarray,
+        distance: np.ndarray,
+    ) -> np.ndarray:
+        """``slid`` (n_uavs, 2), turned to the remembered side of the threat each UAV's command is blocked by.
+
+        :param unit, limit: the threat constraints, (n_uavs, n_threats, 2) and (n_uavs, n_threats)
+        :param distance: centre distances, (n_uavs, n_uavs - 1 + n_threats)
+        """
+        n_uavs, n_threats = limit.shape
+        if self._turns is None or self._turns.shape != (n_uavs, n_threats):
+            self._turns = np.zeros((n_uavs, n_threats), np.int8)
+        if n_threats == 0:
+            return slid
+        step = self.max_speed * self.dt
+        clear = distance[:, self._n_others :] > self._clearance[self._n_others :] + step
+        self._turns[clear] = 0
+        overshoot = (unit @ commanded[:, :, None])[..., 0] - limit  # > 0: the command points into that disc
+        order = np.argsort(-overshoot, axis=1)
+        rows = np.nonzero(overshoot[np.arange(n_uavs), order[:, 0]] > 0)[0]  # the UAVs at a disc edge
+        threats = order[rows, 0]
+        normal = unit[rows, threats]
+        tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)  # anticlockwise round the threat
+        # First contact: the side the command leans to (anticlockwise if it points straight at the centre).
+        lean = np.where(np.sum(tangent * commanded[rows], axis=1) >= 0, 1, -1).astype(np.int8)
+        first = self._turns[rows, threats] == 0
+        self._turns[rows[first], threats[first]] = lean[first]
+        turn = self._turns[rows, threats]
+        # Wedged: a second disc within a step, and the turn heads into it (the gap between two discs is too
+        # narrow to pass). Round the pair instead: along the first disc, away from the second.
+        wedged = np.zeros(len(rows), bool)
+        if n_threats > 1:
+            second = order[rows, 1]
+            near = distance[rows, self._n_others + second] < self._clearance[self._n_others + second] + step
+            wedged = near & (turn * np.sum(tangent * unit[rows, second], axis=1) > 0)
+            turn = np.where(wedged, -turn, turn).astype(np.int8)
+            self._turns[rows, threats] = turn
+        tangent *= turn[:, None]
+        # The slide would stop or go back the other way, or cannot leave a wedge: go on round instead.
+        back = (np.sum(tangent * slid[rows], axis=1) <= 0) | wedged
+        slid[rows[back]] = asked[rows[back], None] * tangent[back]
+        return slid
 
     def filter(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``actions`` (n_uavs, 2) made safe for the UAVs whose observations are ``observations``."""
@@ -107,11 +164,16 @@ class SafetyFilter:
         limit = self._share * (distance - self._clearance) / self.dt  # c: the most speed allowed towards each
         velocity = self.max_speed * actions
         asked = np.hypot(velocity[:, 0], velocity[:, 1])
+        velocity *= np.minimum(1.0, self.max_speed / np.maximum(asked, 1e-12))[:, None]  # as the env would fly it
+        asked = np.minimum(asked, self.max_speed)
+        commanded = velocity
         velocity = self._project(velocity, unit, limit)
         # Slide: give the projected command back the speed asked for, then project again, so a UAV whose command
         # points into a disc moves along its edge instead of stopping there (which deadlocks a policy that insists).
         speed = np.hypot(velocity[:, 0], velocity[:, 1])
-        velocity = self._project(velocity * (asked / np.maximum(speed, 1e-9))[:, None], unit, limit)
+        slid = velocity * (asked / np.maximum(speed, 1e-9))[:, None]
+        slid = self._keep_turns(slid, asked, commanded, unit[:, self._n_others :], limit[:, self._n_others :], distance)
+        velocity = self._project(slid, unit, limit)
         # Where the sweeps have not converged on a UAV pair, shrink the command until its UAV constraints hold
         # (v = 0 satisfies them while the UAVs are apart), so two filtered UAVs never fly into each other. Threat
         # constraints are left to the sliding projection: shrinking there too stops UAVs at disc edges (measured:

@@ -72,6 +72,10 @@ class TrainConfig:
         "assignment", "what the networks read: the assignment encoding or the env's own observations (spec)", ENCODINGS
     )
     shield: bool = option(False, "train with the safety filter in the loop (the model then always flies behind it)")
+    arrival_radius: float = option(
+        0.07,
+        "when the model flies (evaluation, stapp evaluate), each UAV stops this far from its target's centre (0: off)",
+    )
     # Vectorization
     n_envs: int = option(8, "copies of the env in the VecEnv")
     num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
@@ -150,9 +154,19 @@ class TrainConfig:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         if not self.net_arch or min(self.net_arch) < 1:
             raise ValueError(f"net_arch: expected positive layer sizes, got {self.net_arch}")
+        if self.arrival_radius and self.observation_encoding != "assignment":
+            raise ValueError(
+                "arrival_radius: the arrival hold reads each UAV's target from the assignment encoding; with "
+                f"observation_encoding {self.observation_encoding!r} set arrival_radius 0"
+            )
         if self.time_limit is not None and self.time_limit <= 0:
             raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
-        raw_env(**self.env_kwargs)  # the env's own checks, before anything is written
+        target_radius = raw_env(**self.env_kwargs).sizes["target"]  # the env's own checks, before anything is written
+        if not 0 <= self.arrival_radius < target_radius:
+            raise ValueError(
+                f"arrival_radius: expected 0 (off) or a distance below the target radius {target_radius}, "
+                f"got {self.arrival_radius}"
+            )
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
@@ -239,6 +253,7 @@ def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
     # Saved with the model (SB3 keeps instance attributes in its zip), read back by stapp_sb3.policy.model_policy.
     model.observation_encoding = config.observation_encoding  # type: ignore[attr-defined]
     model.safety_filter = config.shield  # type: ignore[attr-defined]
+    model.arrival_radius = config.arrival_radius  # type: ignore[attr-defined]
     return model
 
 
@@ -485,6 +500,7 @@ def train(
         overrides = {key: value for key, value in algorithm_keywords(config).items() if key in RESUMABLE}
         model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device, custom_objects=overrides)
         model.safety_filter = config.shield  # type: ignore[attr-defined]  # a resumed run may go on behind the filter
+        model.arrival_radius = config.arrival_radius  # type: ignore[attr-defined]
         buffer = run_dir / "checkpoints" / "replay_buffer.pkl"
         if buffer.exists() and config.save_replay_buffer:
             model.load_replay_buffer(buffer)  # type: ignore[attr-defined]

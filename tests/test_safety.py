@@ -117,3 +117,26 @@ def test_a_uav_steered_into_a_threat_slides_along_its_edge():
     assert filtered[0, 0] > 0.9  # mostly along the edge, to the side the command leaned to
     next_position = np.array([0.0, -0.2105]) + filtered[0] * env.unwrapped.max_speed * env.unwrapped.dt
     assert np.hypot(*next_position) >= 0.05 + 0.15
+
+
+class TowardsTarget:
+    """Flies every UAV at full speed straight at target 0, whatever lies between."""
+
+    name = "straight"
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        towards = observations[:, 4:6]
+        return towards / np.linalg.norm(towards, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.003, -0.003])
+def test_a_uav_whose_target_is_behind_a_threat_goes_round_it(offset):
+    # Straight at the centre (offset 0) or leaning a little either way: sliding back and forth, or stopping, would
+    # hold the UAV at the disc edge for the rest of the episode.
+    env = mutapp_v0.parallel_env(n_uavs=1, n_targets=1, n_threats=1)
+    scenario = {"agents": [[offset, -0.5]], "targets": [[0.0, 0.5]], "threats": [[0.0, 0.0]]}
+    record = run_episode(env, SafetyFilter.for_env(TowardsTarget(), env), scenario)
+    assert record.completed and record.agent_threat_collisions.sum() == 0

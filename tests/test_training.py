@@ -145,7 +145,10 @@ def test_resume_refuses_another_observation_encoding(tmp_path):
     first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
     before = sorted(path.name for path in first.run_dir.iterdir())
     with pytest.raises(ValueError, match="observation_encoding: .* was trained on 'assignment', not 'spec'"):
-        train(load_train_config(first.run_dir / "config.yaml", {"observation_encoding": "spec"}), first.run_dir, True)
+        spec_config = load_train_config(
+            first.run_dir / "config.yaml", {"observation_encoding": "spec", "arrival_radius": 0}
+        )
+        train(spec_config, first.run_dir, True)
     assert sorted(path.name for path in first.run_dir.iterdir()) == before
 
 
@@ -208,6 +211,8 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
         ({"gamma": 1.5}, r"gamma: expected a number in \(0, 1\]"),
         ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
         ({"n_uavs": 0}, "n_uavs"),
+        ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 \(off\) or a distance below the target radius 0.1"),
+        ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),
     ],
 )
 def test_config_errors_name_the_key(tmp_path, document, message):

@@ -42,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sigma", type=float, default=0.1, help="critical-area width of the reward (default 0.1)")
     parser.add_argument("--max-steps", type=int, default=50, help="steps before truncation (default 50)")
     parser.add_argument("--device", default="cpu", help="torch device of a model policy (default cpu)")
+    parser.add_argument(
+        "--arrival-radius",
+        type=float,
+        metavar="R",
+        help="a model's arrival hold: stop R from the assigned target's centre (0: off; default: what the model records)",
+    )
     parser.add_argument("--out", metavar="RESULT.json", help="write the stapp-eval/1 result here")
     parser.add_argument("--mcap", metavar="OUT.mcap", help="record the episodes to an MCAP file")
 
@@ -93,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         env_config = scenario_env_config(scenario_set, args.sigma, args.max_steps)
     else:
         env_config = _random_env_config(args)
-    policy = load_policy(args.policy, raw_env(**env_config), args.seed, args.device)
+    policy = load_policy(args.policy, raw_env(**env_config), args.seed, args.device, args.arrival_radius)
     result: EvaluationResult
     if scenario_set is not None:
         result = evaluate(policy, scenario_set, env_config, args.policy, args.scenarios)

@@ -40,6 +40,8 @@ class AssignmentEncoding:
     """
 
     name = "assignment"
+    TARGET_COLUMNS = slice(4, 6)  # the assigned target relative to the UAV
+    HAS_TARGET_COLUMN = 6
 
     def __init__(self, n_uavs: int, n_targets: int, n_threats: int, k_uavs: int = 3, k_threats: int = 3) -> None:
         self.n_uavs, self.n_targets, self.n_threats = n_uavs, n_targets, n_threats
@@ -92,8 +94,8 @@ class AssignmentEncoding:
         has_target = assigned >= 0
         targets = observations[:, self._targets].reshape(m, self.n_targets, 2)
         rows = np.arange(m)
-        encoded[:, 4:6] = targets[rows, np.maximum(assigned, 0)] * has_target[:, None]
-        encoded[:, 6] = has_target
+        encoded[:, self.TARGET_COLUMNS] = targets[rows, np.maximum(assigned, 0)] * has_target[:, None]
+        encoded[:, self.HAS_TARGET_COLUMN] = has_target
         relative = observations[:, self._entities].reshape(m, -1, 2)  # (M, N_U - 1 + N_D, 2): UAVs, then threats
         squared = relative[..., 0] ** 2 + relative[..., 1] ** 2
         others = np.argsort(squared[:, : self._n_others], axis=1)[:, : self._kept_others]

@@ -3,7 +3,8 @@
 Copies ``RUN_DIR/best_model.zip`` (or ``--model``) to ``stapp_sb3/pretrained/NAME.zip`` and writes the manifest
 entry from the run folder: the ``stapp train`` command that reproduces it (the config's differences from the
 defaults), seed, algorithm, wall time, timesteps and git revision. ``--safety-filter`` ships a model trained
-without the filter so that it flies behind it (``model.safety_filter = True``; the manifest says so).
+without the filter so that it flies behind it (``model.safety_filter = True``; the manifest says so);
+``--arrival-radius R`` sets the arrival hold it flies with (``stapp_sb3.arrival``; default: the run's).
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ import shlex
 import shutil
 from pathlib import Path
 
+from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import write_json_atomic
-from stapp_sb3.policy import algorithm_of
+from stapp_sb3.policy import algorithm_of, model_policy
 from stapp_sb3.pretrained import MANIFEST, PRETRAINED_DIR, manifest
 from stapp_sb3.training import TrainConfig, load_train_config
 
@@ -42,7 +44,12 @@ def train_command(config: TrainConfig) -> str:
 
 
 def ship(
-    run_dir: Path, name: str, model_file: str = "best_model.zip", safety_filter: bool = False, notes: str = ""
+    run_dir: Path,
+    name: str,
+    model_file: str = "best_model.zip",
+    safety_filter: bool = False,
+    notes: str = "",
+    arrival_radius: float | None = None,
 ) -> dict:
     source = run_dir / model_file
     if not source.is_file():
@@ -50,6 +57,12 @@ def ship(
     config = load_train_config(run_dir / "config.yaml")
     model = algorithm_of(source).load(source, device="cpu")
     info = json.loads((run_dir / "run_info.json").read_text())
+    changed = (safety_filter and not config.shield) or arrival_radius is not None
+    if arrival_radius is not None:
+        model.arrival_radius = arrival_radius
+    if safety_filter:
+        model.safety_filter = True
+    model_policy(model, name, raw_env(**config.env_kwargs))  # refuses what it could not fly, before anything is written
     entry = {
         "file": f"{name}.zip",
         "algo": config.algo,
@@ -64,11 +77,11 @@ def ship(
         "stapp_sb3": info.get("stapp_sb3"),
         "observation_encoding": getattr(model, "observation_encoding", "spec"),
         "safety_filter": "trained behind it" if config.shield else ("added at shipping" if safety_filter else "none"),
+        "arrival_radius": getattr(model, "arrival_radius", 0.0),
     }
     if notes:
         entry["notes"] = notes
-    if safety_filter and not config.shield:
-        model.safety_filter = True
+    if changed:
         model.save(PRETRAINED_DIR / entry["file"])
     else:
         shutil.copyfile(source, PRETRAINED_DIR / entry["file"])
@@ -83,8 +96,12 @@ def main() -> None:
     parser.add_argument("--model", default="best_model.zip", help="model file of the run folder to ship")
     parser.add_argument("--safety-filter", action="store_true", help="ship it to fly behind the safety filter")
     parser.add_argument("--notes", default="", help="free text for the manifest entry")
+    parser.add_argument(
+        "--arrival-radius", type=float, metavar="R", help="the arrival hold it flies with (0: off; default: the run's)"
+    )
     args = parser.parse_args()
-    print(json.dumps(ship(args.run_dir, args.name, args.model, args.safety_filter, args.notes), indent=1))
+    entry = ship(args.run_dir, args.name, args.model, args.safety_filter, args.notes, args.arrival_radius)
+    print(json.dumps(entry, indent=1))
 
 
 if __name__ == "__main__":
