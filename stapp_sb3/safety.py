@@ -7,13 +7,16 @@ and R the contact distance (r_U + r_D, or 2 r_U), the command v must satisfy
     d - (v . n) dt >= R + margin        i.e.  v . n <= (d - R - margin) / dt =: c
 
 (for UAV pairs each UAV takes half of the gap, c / 2, since the other filters too). Violated constraints are removed
-by projection, all at once and repeated until none is violated (Jacobi iterations, at most ``SWEEPS``); inactive constraints (v . n <= c) change
-nothing, so away from obstacles the policy's action passes through untouched. The projected command then gets back
-the speed that was asked for and is projected again, so that a UAV steered into a disc slides along its edge rather
-than stopping at it. A UAV keeps the way round a threat it first slid (its turn, remembered per threat until it is
-one step clear of that disc): a policy that steers at a threat's centre, its target right behind it, otherwise
-slides one way and back the next step, and stays there for the rest of the episode (7 of the 9 failures of
-``maddpg-n3d2`` on 500 generated layouts).
+by projection, all at once and repeated until none is violated (Jacobi iterations, at most ``SWEEPS``); inactive
+constraints (v . n <= c) change nothing, so away from obstacles the policy's action passes through untouched. The
+projected command then gets back the speed that was asked for and is projected again, so that a UAV steered into a
+disc slides along its edge rather than stopping at it.
+
+A UAV keeps the way round a threat it first slid (its turn, remembered per threat until it is one step clear of
+that disc): a policy that steers at a threat's centre, its target right behind it, otherwise slides one way and back
+the next step and stays there for the rest of the episode (7 of the 9 failures of ``maddpg-n3d2`` on 500 generated
+layouts). A UAV wedged between two discs whose gap it cannot pass turns away from the second disc, round the pair.
+The filter therefore has a state: ``reset`` it at the start of every episode.
 
 ``SafetyFilter`` wraps a policy (``stapp evaluate --policy NAME+shield``); ``ShieldedActions`` puts the same filter
 inside a parallel env, so that a policy can be trained with it in the loop (``stapp train --shield``): the critic
@@ -199,6 +202,7 @@ class ShieldedActions(BaseParallelWrapper):
         self._observations: dict[str, np.ndarray] = {}
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        self.shield.reset()
         self._observations, infos = self.env.reset(seed=seed, options=options)
         return self._observations, infos
 

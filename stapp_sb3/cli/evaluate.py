@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--arrival-radius",
         type=float,
         metavar="R",
-        help="a model's arrival hold: stop R from the assigned target's centre (0: off; default: what the model records)",
+        help="a model's arrival hold: stop R from its target's centre (0: off; default: what the model records)",
     )
     parser.add_argument("--out", metavar="RESULT.json", help="write the stapp-eval/1 result here")
     parser.add_argument("--mcap", metavar="OUT.mcap", help="record the episodes to an MCAP file")
