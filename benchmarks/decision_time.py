@@ -3,8 +3,11 @@
 For N = 3, 5, 10: an untrained MATD3 of the default architecture (the time does not depend on the weights) on the
 env's own observations through ``MATD3.predict`` (numpy actor on the CPU) and through SB3's generic
 ``BaseAlgorithm.predict`` (torch); the default MATD3 (assignment encoding) as ``stapp evaluate`` flies it
-(``ModelPolicy``: encode every UAV's observation, then ``MATD3.predict``), and the same behind the ``SafetyFilter``;
-and the classical planner. Interleaved repeats, medians.
+(``ModelPolicy``: encode every UAV's observation, then ``MATD3.predict``), with the arrival hold after it, and the
+same behind the ``SafetyFilter``; a shipped policy's whole decision as ``stapp evaluate`` flies it; and the classical
+planner. The states are those of the shipped policy's own episodes on 10 generated layouts (the filter's cost
+depends on how often a command meets a constraint, so a single start state would flatter it). Interleaved repeats,
+medians.
 
     python benchmarks/decision_time.py
 """
@@ -18,52 +21,85 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from stapp_sb3 import MATD3, make_vec_env, mutapp_v0
+from stapp_sb3.envs.scenario import generate_scenarios
 from stapp_sb3.planners import ClassicalPlanner
-from stapp_sb3.policy import ModelPolicy
+from stapp_sb3.policy import ModelPolicy, load_policy
+from stapp_sb3.rollout import run_episode
 from stapp_sb3.safety import SafetyFilter
 
-REPEATS, CALLS = 7, 300
+REPEATS = 7
+SHIPPED = {3: "maddpg-n3d2", 5: "maddpg-n5d4", 10: "td3-n5d4"}
 
 
-def per_call_us(decide, observations: np.ndarray) -> float:
-    decide(observations)
+class Recorder:
+    """Flies ``policy`` and keeps every state it decided on."""
+
+    def __init__(self, policy) -> None:
+        self.policy, self.name, self.states = policy, policy.name, []
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        self.states.append(observations.copy())
+        return self.policy.act(observations)
+
+
+def per_call_us(policy, states: list[np.ndarray]) -> float:
+    policy.reset()
     started = time.perf_counter()
-    for _ in range(CALLS):
-        decide(observations)
-    return (time.perf_counter() - started) / CALLS * 1e6
+    for observations in states:
+        policy.act(observations)
+    return (time.perf_counter() - started) / len(states) * 1e6
+
+
+class Predict:
+    """``predict`` as a policy."""
+
+    def __init__(self, predict) -> None:
+        self.predict = predict
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        return self.predict(observations, deterministic=True)[0]
 
 
 def main() -> None:
-    print(f"{REPEATS} interleaved repeats of {CALLS} decisions, medians (us per step, all UAVs)")
+    print(f"{REPEATS} interleaved repeats over the states of 10 episodes, medians (us per step, all UAVs)")
     print(
         "| N | MATD3.predict (spec) | SB3 BaseAlgorithm.predict (spec) | encoding + MATD3.predict |"
-        " encoding + MATD3.predict + SafetyFilter | classical planner |"
+        " ... + arrival hold | ... + arrival hold + SafetyFilter | shipped policy, whole decision | classical planner |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for n_uavs in (3, 5, 10):
         n_threats = 2 if n_uavs == 3 else 4
         model = MATD3("MlpPolicy", make_vec_env(1, seed=0, n_uavs=n_uavs, n_threats=n_threats), device="cpu")
         encoded_env = make_vec_env(1, seed=0, observation_encoding="assignment", n_uavs=n_uavs, n_threats=n_threats)
         encoded_model = MATD3("MlpPolicy", encoded_env, device="cpu")
         encoded_model.observation_encoding = "assignment"
-        env = mutapp_v0.parallel_env(n_uavs=n_uavs, n_threats=n_threats)
-        observations_by_agent, _ = env.reset(seed=0)
-        observations = np.stack([observations_by_agent[agent] for agent in env.agents])
-        planner = ClassicalPlanner.for_env(env)
-        planner.reset()
-        deciders = {
-            "fast": lambda obs, m=model: m.predict(obs, deterministic=True),
-            "sb3": lambda obs, m=model: BaseAlgorithm.predict(m, obs, deterministic=True),
-            "encoded": ModelPolicy.for_env(encoded_model, "matd3", env).act,
-            "shield": SafetyFilter.for_env(ModelPolicy.for_env(encoded_model, "matd3", env), env).act,
-            "classical": planner.act,
+        env = mutapp_v0.raw_env(n_uavs=n_uavs, n_threats=n_threats)
+        shipped = Recorder(load_policy(SHIPPED[n_uavs], env))
+        for layout in generate_scenarios(10, 1, n_uavs, n_uavs, n_threats, 0.0).layouts:
+            run_episode(env, shipped, layout)
+        policies = {
+            "fast": Predict(model.predict),
+            "sb3": Predict(
+                lambda obs, deterministic, m=model: BaseAlgorithm.predict(m, obs, deterministic=deterministic)
+            ),
+            "encoded": ModelPolicy.for_env(encoded_model, "matd3", env, arrival_radius=0),
+            "held": ModelPolicy.for_env(encoded_model, "matd3", env, arrival_radius=0.07),
+            "shield": SafetyFilter.for_env(ModelPolicy.for_env(encoded_model, "matd3", env, arrival_radius=0.07), env),
+            "shipped": shipped.policy,
+            "classical": ClassicalPlanner.for_env(env),
         }
-        times: dict[str, list[float]] = {name: [] for name in deciders}
+        times: dict[str, list[float]] = {name: [] for name in policies}
         for _ in range(REPEATS):
-            for name, decide in deciders.items():
-                times[name].append(per_call_us(decide, observations))
-        cells = [f"{statistics.median(times[name]):.0f}" for name in deciders]
-        print(f"| {n_uavs} | " + " | ".join(cells) + " |")
+            for name, policy in policies.items():
+                times[name].append(per_call_us(policy, shipped.states))
+        cells = [f"{statistics.median(times[name]):.0f}" for name in policies]
+        print(f"| {n_uavs} ({SHIPPED[n_uavs]}, {len(shipped.states)} states) | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -102,6 +102,7 @@ class SafetyFilter:
 
     def _keep_turns(
         self,
+        turns: np.ndarray,
         slid: np.ndarray,
         asked: np.ndarray,
         commanded: np.ndarray,
@@ -109,39 +110,34 @@ class SafetyFilter:
         limit: np.ndarray,
         distance: np.ndarray,
     ) -> np.ndarray:
-        """``slid`` (n_uavs, 2), turned to the remembered side of the threat each UAV's command is blocked by.
+        """``slid`` (M, 2), turned to the remembered side of the threat each UAV's command is blocked by.
 
-        :param unit, limit: the threat constraints, (n_uavs, n_threats, 2) and (n_uavs, n_threats)
-        :param distance: centre distances, (n_uavs, n_uavs - 1 + n_threats)
+        :param turns: (M, n_threats) the turns of these UAVs, updated in place
+        :param unit, limit, distance: the threat constraints, (M, n_threats, 2), (M, n_threats) and (M, n_threats)
         """
-        n_uavs, n_threats = limit.shape
-        if self._turns is None or self._turns.shape != (n_uavs, n_threats):
-            self._turns = np.zeros((n_uavs, n_threats), np.int8)
+        n_threats = limit.shape[1]
         if n_threats == 0:
             return slid
-        step = self.max_speed * self.dt
-        clear = distance[:, self._n_others :] > self._clearance[self._n_others :] + step
-        self._turns[clear] = 0
         overshoot = (unit @ commanded[:, :, None])[..., 0] - limit  # > 0: the command points into that disc
         order = np.argsort(-overshoot, axis=1)
-        rows = np.nonzero(overshoot[np.arange(n_uavs), order[:, 0]] > 0)[0]  # the UAVs at a disc edge
+        rows = np.nonzero(overshoot[np.arange(len(limit)), order[:, 0]] > 0)[0]  # the UAVs at a disc edge
         threats = order[rows, 0]
         normal = unit[rows, threats]
         tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)  # anticlockwise round the threat
         # First contact: the side the command leans to (anticlockwise if it points straight at the centre).
         lean = np.where(np.sum(tangent * commanded[rows], axis=1) >= 0, 1, -1).astype(np.int8)
-        first = self._turns[rows, threats] == 0
-        self._turns[rows[first], threats[first]] = lean[first]
-        turn = self._turns[rows, threats]
+        first = turns[rows, threats] == 0
+        turns[rows[first], threats[first]] = lean[first]
+        turn = turns[rows, threats]
         # Wedged: a second disc within a step, and the turn heads into it (the gap between two discs is too
         # narrow to pass). Round the pair instead: along the first disc, away from the second.
         wedged = np.zeros(len(rows), bool)
         if n_threats > 1:
             second = order[rows, 1]
-            near = distance[rows, self._n_others + second] < self._clearance[self._n_others + second] + step
+            near = distance[rows, second] < self._clearance[self._n_others + second] + self.max_speed * self.dt
             wedged = near & (turn * np.sum(tangent * unit[rows, second], axis=1) > 0)
             turn = np.where(wedged, -turn, turn).astype(np.int8)
-            self._turns[rows, threats] = turn
+            turns[rows, threats] = turn
         tangent *= turn[:, None]
         # The slide would stop or go back the other way, or cannot leave a wedge: go on round instead.
         back = (np.sum(tangent * slid[rows], axis=1) <= 0) | wedged
@@ -150,7 +146,6 @@ class SafetyFilter:
 
     def filter(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``actions`` (n_uavs, 2) made safe for the UAVs whose observations are ``observations``."""
-        actions = np.asarray(actions, dtype=np.float64)
         n_uavs = observations.shape[0]
         # (n_uavs, n_constraints, 2): vectors from each UAV to the other UAVs, then to the threats
         towards = np.concatenate(
@@ -160,34 +155,46 @@ class SafetyFilter:
             ],
             axis=1,
         ).astype(np.float64)
+        velocity = self.max_speed * np.asarray(actions, dtype=np.float64)
+        asked = np.hypot(velocity[:, 0], velocity[:, 1])
+        velocity *= np.minimum(1.0, self.max_speed / np.maximum(asked, 1e-12))[:, None]  # as the env would fly it
         if towards.shape[1] == 0:
-            return actions.astype(np.float32)
+            return (velocity / self.max_speed).astype(np.float32)
         distance = np.maximum(np.hypot(towards[..., 0], towards[..., 1]), 1e-9)
         unit = towards / distance[..., None]
         limit = self._share * (distance - self._clearance) / self.dt  # c: the most speed allowed towards each
-        velocity = self.max_speed * actions
-        asked = np.hypot(velocity[:, 0], velocity[:, 1])
-        velocity *= np.minimum(1.0, self.max_speed / np.maximum(asked, 1e-12))[:, None]  # as the env would fly it
-        asked = np.minimum(asked, self.max_speed)
-        commanded = velocity
-        velocity = self._project(velocity, unit, limit)
+        if self._turns is None or self._turns.shape != (n_uavs, self._clearance.size - self._n_others):
+            self._turns = np.zeros((n_uavs, self._clearance.size - self._n_others), np.int8)
+        elif self._turns.any():  # forget the turns round threats a UAV is a step clear of
+            step = self.max_speed * self.dt
+            self._turns[distance[:, self._n_others :] > self._clearance[self._n_others :] + step] = 0
+        # Each UAV filters on its own observation: only the rows whose command breaks a constraint go on.
+        blocked = np.nonzero(((unit @ velocity[:, :, None])[..., 0] > limit).any(axis=1))[0]
+        if blocked.size == 0:
+            return (velocity / self.max_speed).astype(np.float32)
+        unit, limit, distance, commanded = unit[blocked], limit[blocked], distance[blocked], velocity[blocked]
+        asked = np.minimum(asked[blocked], self.max_speed)
+        projected = self._project(commanded, unit, limit)
         # Slide: give the projected command back the speed asked for, then project again, so a UAV whose command
         # points into a disc moves along its edge instead of stopping there (which deadlocks a policy that insists).
-        speed = np.hypot(velocity[:, 0], velocity[:, 1])
-        slid = velocity * (asked / np.maximum(speed, 1e-9))[:, None]
-        slid = self._keep_turns(slid, asked, commanded, unit[:, self._n_others :], limit[:, self._n_others :], distance)
-        velocity = self._project(slid, unit, limit)
+        speed = np.hypot(projected[:, 0], projected[:, 1])
+        slid = projected * (asked / np.maximum(speed, 1e-9))[:, None]
+        turns = self._turns[blocked]
+        threats = slice(self._n_others, None)
+        slid = self._keep_turns(turns, slid, asked, commanded, unit[:, threats], limit[:, threats], distance[:, threats])
+        self._turns[blocked] = turns
+        projected = self._project(slid, unit, limit)
         # Where the sweeps have not converged on a UAV pair, shrink the command until its UAV constraints hold
         # (v = 0 satisfies them while the UAVs are apart), so two filtered UAVs never fly into each other. Threat
         # constraints are left to the sliding projection: shrinking there too stops UAVs at disc edges (measured:
         # TCR 0.98 -> 0.96 at N = 3 for CPBAT 0.03% -> 0).
         if self._n_others:
             pairs, pair_limit = unit[:, : self._n_others], limit[:, : self._n_others]
-            towards_speed = (pairs @ velocity[:, :, None])[..., 0]  # v . n, (n_uavs, n_uavs - 1)
+            towards_speed = (pairs @ projected[:, :, None])[..., 0]  # v . n, (M, n_uavs - 1)
             room = np.maximum(pair_limit, 0.0) / np.maximum(towards_speed, 1e-12)
-            velocity *= np.minimum(1.0, np.where(towards_speed > pair_limit, room, 1.0).min(axis=1))[:, None]
-        speed = np.hypot(velocity[:, 0], velocity[:, 1])
-        velocity *= np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))[:, None]
+            projected *= np.minimum(1.0, np.where(towards_speed > pair_limit, room, 1.0).min(axis=1))[:, None]
+        speed = np.hypot(projected[:, 0], projected[:, 1])
+        velocity[blocked] = projected * np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))[:, None]
         return (velocity / self.max_speed).astype(np.float32)
 
 
