@@ -29,6 +29,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env
+from stapp_sb3.maddpg.policies import FUSED_ADAM
 
 N_ENVS, BATCH, HIDDEN = 8, 256, [128, 128]
 
@@ -72,9 +73,10 @@ class PerAgentLoop:
         ]
         for online, target in self.pairs:
             target.load_state_dict(online.state_dict())
-        self.actor_optimizers = [th.optim.Adam(actor.parameters(), lr=1e-3) for actor in self.actors]
+        adam = {"lr": 1e-3, "fused": True} if FUSED_ADAM else {"lr": 1e-3}  # as our algorithms' default
+        self.actor_optimizers = [th.optim.Adam(actor.parameters(), **adam) for actor in self.actors]
         self.critic_optimizers = [
-            th.optim.Adam([p for critic in critics for p in critic.parameters()], lr=1e-3) for critics in self.critics
+            th.optim.Adam([p for critic in critics for p in critic.parameters()], **adam) for critics in self.critics
         ]
         self.n_updates = 0
 

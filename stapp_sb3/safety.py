@@ -181,7 +181,9 @@ class SafetyFilter:
         slid = projected * (asked / np.maximum(speed, 1e-9))[:, None]
         turns = self._turns[blocked]
         threats = slice(self._n_others, None)
-        slid = self._keep_turns(turns, slid, asked, commanded, unit[:, threats], limit[:, threats], distance[:, threats])
+        slid = self._keep_turns(
+            turns, slid, asked, commanded, unit[:, threats], limit[:, threats], distance[:, threats]
+        )
         self._turns[blocked] = turns
         projected = self._project(slid, unit, limit)
         # Where the sweeps have not converged on a UAV pair, shrink the command until its UAV constraints hold
