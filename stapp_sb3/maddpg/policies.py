@@ -95,7 +95,7 @@ class MultiAgentActor(nn.Module):
             # The one-hot input adds row i of the first layer's index block: o_i @ W[:obs] + (W[obs:][i] + b).
             weight, bias = self.net.weights[0][0], self.net.biases[0][0]
             hidden = th.matmul(observations, weight[:obs_dim]) + (weight[obs_dim:] + bias)  # (batch, n_agents, H)
-            hidden = self.net.activate(hidden.reshape(1, batch * self.n_agents, -1))
+            hidden = self.net.activate(hidden).reshape(1, batch * self.n_agents, -1)  # in place before the view
             return self.net(hidden, start=1).reshape(batch, self.n_agents, -1)
         return self.net(observations.transpose(0, 1)).transpose(0, 1)  # (agents, batch, .) per member
 
@@ -195,7 +195,7 @@ class CentralizedCritic(nn.Module):
             # Variant i for every sample, variants first so that no layout copy is needed:
             # (i, batch, H) -> trunk -> (i, batch, head j) -> head i of variant i -> (batch, N)
             hidden = base + th.bmm(change.transpose(0, 1), action_rows[0])
-            q_all = self.net(self.net.activate(hidden.reshape(1, n * batch, -1)), members, start=1)
+            q_all = self.net(self.net.activate(hidden).reshape(1, n * batch, -1), members, start=1)
             return th.diagonal(q_all.reshape(n, batch, n), dim1=0, dim2=2)
         # Member i is agent i's critic and sees only its own variant: (N, batch, H)
         own_rows = action_rows[th.arange(n), th.arange(n)]  # (N, action_dim, H)
