@@ -12,7 +12,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from torch.nn import functional as F
 
 from stapp_sb3.maddpg.buffers import JointReplayBuffer
@@ -168,10 +168,9 @@ class MADDPG(OffPolicyAlgorithm):
             with th.no_grad():
                 next_actions = self.actor_target(replay.next_observations)  # a'_j = mu'_j(o'_j), (B, N, act)
                 if self.target_policy_noise > 0:  # MATD3: target policy smoothing
-                    noise = th.randn_like(next_actions) * self.target_policy_noise
-                    next_actions = (next_actions + noise.clamp(-self.target_noise_clip, self.target_noise_clip)).clamp(
-                        -1, 1
-                    )
+                    noise = th.randn_like(next_actions).mul_(self.target_policy_noise)
+                    noise.clamp_(-self.target_noise_clip, self.target_noise_clip)
+                    next_actions = next_actions.add_(noise).clamp_(-1, 1)
                 # (n_critics, B, N) -> min over critics -> (B, N); y of eq. 3
                 next_q = self.critic_target(replay.next_observations, next_actions).min(dim=0).values
                 target_q = replay.rewards + (1 - replay.dones) * self.gamma * next_q
@@ -193,8 +192,10 @@ class MADDPG(OffPolicyAlgorithm):
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward(inputs=list(self.actor.parameters()))  # no gradients for the critic here
                 self.actor.optimizer.step()
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+                # Polyak: theta' <- (1 - tau) theta' + tau theta, every parameter in one call (a lerp towards theta)
+                with th.no_grad():
+                    targets = [*self.critic_target.parameters(), *self.actor_target.parameters()]
+                    th._foreach_lerp_(targets, [*self.critic.parameters(), *self.actor.parameters()], self.tau)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if actor_losses:
