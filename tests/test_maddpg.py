@@ -179,3 +179,14 @@ def test_predict_names_the_observation_size_it_reads():
     model = MATD3("MlpPolicy", small_env(), **SMALL)
     with pytest.raises(ValueError, match="rows of size 25, but the model reads observations of size 18"):
         model.predict(np.zeros((3, 25), np.float32))
+
+
+def test_adam_runs_fused_by_default_and_plain_when_asked():
+    from stapp_sb3.maddpg.policies import FUSED_ADAM
+
+    fused = MATD3("MlpPolicy", small_env(), **SMALL)
+    assert fused.actor.optimizer.defaults["fused"] is (True if FUSED_ADAM else None)
+    plain = MATD3("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": [16, 16], "optimizer_kwargs": {}}))
+    assert not plain.critic.optimizer.defaults["fused"]
+    plain.learn(100)  # both train
+    fused.learn(100)
