@@ -62,9 +62,8 @@ class SafetyFilter:
         self.max_speed = max_speed
         self.dt = dt
         start = 4 + 2 * n_targets
-        self._others = slice(start, start + 2 * (n_uavs - 1))
         self._n_others = n_uavs - 1
-        self._threats = slice(start + 2 * (n_uavs - 1), start + 2 * (n_uavs - 1) + 2 * n_threats)
+        self._obstacles = slice(start, start + 2 * (n_uavs - 1 + n_threats))  # other UAVs, then threats (the spec)
         # Per constraint column: contact distance + margin, and the share of the gap this UAV may close.
         self._clearance = np.array([2 * sizes["agent"]] * (n_uavs - 1) + [sizes["agent"] + sizes["threat"]] * n_threats)
         self._clearance = self._clearance + margin
@@ -148,13 +147,7 @@ class SafetyFilter:
         """``actions`` (n_uavs, 2) made safe for the UAVs whose observations are ``observations``."""
         n_uavs = observations.shape[0]
         # (n_uavs, n_constraints, 2): vectors from each UAV to the other UAVs, then to the threats
-        towards = np.concatenate(
-            [
-                observations[:, self._others].reshape(n_uavs, -1, 2),
-                observations[:, self._threats].reshape(n_uavs, -1, 2),
-            ],
-            axis=1,
-        ).astype(np.float64)
+        towards = observations[:, self._obstacles].reshape(n_uavs, -1, 2).astype(np.float64)
         velocity = self.max_speed * np.asarray(actions, dtype=np.float64)
         asked = np.hypot(velocity[:, 0], velocity[:, 1])
         velocity *= np.minimum(1.0, self.max_speed / np.maximum(asked, 1e-12))[:, None]  # as the env would fly it
