@@ -28,6 +28,7 @@ PAPER_TABLE1 = {
     0.3: (0.0045, 0.0197, 0.8287),
 }
 N_EVALUATIONS = 10
+CONVERGED_TCR = 0.5  # below this best TCR a run has not learned the task: no time to convergence
 
 
 def threats_for(n_uavs: int) -> int:
@@ -184,34 +185,47 @@ def reproduce_scaling(
     results = {
         n: _runs(base, budget, seeds, runs_dir, {"n_uavs": n, "n_threats": threats_for(n), "sigma": 0.1}) for n in sizes
     }
+    return write_scaling(out_dir, results, budget, base, command, time.monotonic() - started)
+
+
+def write_scaling(
+    out_dir: Path, results: dict[int, list[dict]], budget: int, base: TrainConfig, command: str, wall_seconds: float
+) -> str:
+    """scaling.md, scaling.json and scaling.png from the runs of each N; returns the markdown."""
+    seeds = len(next(iter(results.values())))
     lines = [
-        f"# Scaling reproduced: N = {', '.join(map(str, sizes))} at sigma 0.1 ({base.algo}, {budget} timesteps, "
+        f"# Scaling reproduced: N = {', '.join(map(str, results))} at sigma 0.1 ({base.algo}, {budget} timesteps, "
         f"{seeds} seeds)",
         "",
         f"Command: `{command}`  ",
-        f"Wall time: {time.monotonic() - started:.0f} s",
+        f"Wall time: {wall_seconds:.0f} s",
         "",
-        "Time to convergence: wall time until the evaluation TCR first reaches 95% of the run's best.",
+        "Time to convergence: wall time until the evaluation TCR first reaches 95% of the run's best, over the runs",
+        f"whose best TCR reached {CONVERGED_TCR:.0%} (a run that never learns has no convergence time).",
         "",
         "| N_U | N_D | TCR | CPBAA | CPBAT | time to convergence (s) | classical TCR |",
         "|---|---|---|---|---|---|---|",
     ]
     for n, runs in results.items():
         finals = [run["final"] for run in runs]
-        convergence = [_time_to_convergence(run) for run in runs]
+        convergence = [time for time in map(_time_to_convergence, runs) if time is not None]
+        converged = f"{np.mean(convergence):.0f} ± {np.std(convergence):.0f}" if convergence else "not reached"
         classical = classical_summary(run_config(base, budget, out_dir, n_uavs=n, n_threats=threats_for(n)))
         lines.append(
             f"| {n} | {threats_for(n)} | {_percent([f['tcr'] for f in finals])} |"
             f" {_percent([f['cpbaa'] for f in finals])} | {_percent([f['cpbat'] for f in finals])} |"
-            f" {np.mean(convergence):.0f} ± {np.std(convergence):.0f} | {100 * classical['tcr']:.1f}% |"
+            f" {converged} ({len(convergence)} of {len(runs)} runs) | {100 * classical['tcr']:.1f}% |"
         )
     _write_outputs(out_dir, "scaling", lines, {"budget": budget, "results": {str(k): v for k, v in results.items()}})
     _plot_scaling(out_dir / "scaling.png", results)
     return (out_dir / "scaling.md").read_text(encoding="utf-8")
 
 
-def _time_to_convergence(run: dict) -> float:
+def _time_to_convergence(run: dict) -> float | None:
+    """Seconds until the TCR first reached 95% of the run's best; None if its best stayed below CONVERGED_TCR."""
     best = max(entry["tcr"] for entry in run["history"])
+    if best < CONVERGED_TCR:
+        return None
     first = next(entry for entry in run["history"] if entry["tcr"] >= 0.95 * best)
     return first["time"] - run["started"]
 
@@ -229,14 +243,14 @@ def _plot_scaling(path: Path, results: dict[int, list[dict]]) -> None:
             )
             axis.set_title(key)
             axis.set_xlabel("timesteps")
-    convergence = {n: [_time_to_convergence(run) for run in runs] for n, runs in results.items()}
+    convergence = {n: [t for t in map(_time_to_convergence, runs) if t is not None] for n, runs in results.items()}
     axes[4].bar(
         [str(n) for n in convergence],
-        [np.mean(v) for v in convergence.values()],
-        yerr=[np.std(v) for v in convergence.values()],
+        [np.mean(v) if v else 0.0 for v in convergence.values()],
+        yerr=[np.std(v) if v else 0.0 for v in convergence.values()],
         capsize=3,
     )
-    axes[4].set_title("time to convergence (s)")
+    axes[4].set_title(f"time to convergence (s), runs with TCR >= {CONVERGED_TCR:.0%}")
     axes[4].set_xlabel("N_U")
     axes[0].legend()
     figure.tight_layout()

@@ -32,3 +32,12 @@ def test_scaling_files(tmp_path):
     assert "| 2 | 1 |" in markdown and "| 3 | 2 |" in markdown  # N_U and its N_D = N_U - 1
     assert (tmp_path / "scaling.png").stat().st_size > 0
     assert set(json.loads((tmp_path / "scaling.json").read_text())["results"]) == {"2", "3"}
+
+
+def test_a_run_that_never_learns_has_no_convergence_time():
+    from stapp_sb3.reproduce import _time_to_convergence
+
+    history = [{"time": 10.0 + k, "tcr": tcr} for k, tcr in enumerate([0.0, 0.02, 0.03, 0.01])]
+    assert _time_to_convergence({"started": 10.0, "history": history}) is None
+    history[3]["tcr"] = 0.9
+    assert _time_to_convergence({"started": 10.0, "history": history}) == 3.0
