@@ -190,3 +190,19 @@ def test_adam_runs_fused_by_default_and_plain_when_asked():
     assert not plain.critic.optimizer.defaults["fused"]
     plain.learn(100)  # both train
     fused.learn(100)
+
+
+def test_row_noise_draws_what_sb3s_vectorized_noise_draws():
+    from stable_baselines3.common.noise import VectorizedActionNoise
+
+    from stapp_sb3.maddpg.maddpg import RowsNormalActionNoise
+
+    base = NormalActionNoise(np.zeros(2), 0.2 * np.ones(2))
+    np.random.seed(3)
+    expected = [VectorizedActionNoise(base, 6)() for _ in range(3)]
+    np.random.seed(3)
+    rows = RowsNormalActionNoise(base, 6)
+    for step in expected:
+        np.testing.assert_array_equal(rows(), step)
+    model = MATD3("MlpPolicy", small_env(), action_noise=base, **SMALL).learn(100)
+    assert isinstance(model.action_noise, RowsNormalActionNoise)
