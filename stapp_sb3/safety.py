@@ -8,9 +8,10 @@ and R the contact distance (r_U + r_D, or 2 r_U), the command v must satisfy
 
 (for UAV pairs each UAV takes half of the gap, c / 2, since the other filters too). Violated constraints are removed
 by projection, all at once and repeated until none is violated (Jacobi iterations, at most ``SWEEPS``); inactive
-constraints (v . n <= c) change nothing, so away from obstacles the policy's action passes through untouched. The
-projected command then gets back the speed that was asked for and is projected again, so that a UAV steered into a
-disc slides along its edge rather than stopping at it.
+constraints (v . n <= c) change nothing, so away from obstacles the policy's action passes through untouched (bar
+the clip to the speed limit that the env applies anyway). The projected command then gets back the speed that was
+asked for and is projected again, so that a UAV steered into a disc slides along its edge rather than stopping at
+it.
 
 A UAV keeps the way round a threat it first slid (its turn, remembered per threat until it is one step clear of
 that disc): a policy that steers at a threat's centre, its target right behind it, otherwise slides one way and back
@@ -62,7 +63,7 @@ class SafetyFilter:
         self.max_speed = max_speed
         self.dt = dt
         start = 4 + 2 * n_targets
-        self._n_others = n_uavs - 1
+        self._n_others, self._n_threats = n_uavs - 1, n_threats
         self._obstacles = slice(start, start + 2 * (n_uavs - 1 + n_threats))  # other UAVs, then threats (the spec)
         # Per constraint column: contact distance + margin, and the share of the gap this UAV may close.
         self._clearance = np.array([2 * sizes["agent"]] * (n_uavs - 1) + [sizes["agent"] + sizes["threat"]] * n_threats)
@@ -156,8 +157,8 @@ class SafetyFilter:
         distance = np.maximum(np.hypot(towards[..., 0], towards[..., 1]), 1e-9)
         unit = towards / distance[..., None]
         limit = self._share * (distance - self._clearance) / self.dt  # c: the most speed allowed towards each
-        if self._turns is None or self._turns.shape != (n_uavs, self._clearance.size - self._n_others):
-            self._turns = np.zeros((n_uavs, self._clearance.size - self._n_others), np.int8)
+        if self._turns is None or self._turns.shape != (n_uavs, self._n_threats):
+            self._turns = np.zeros((n_uavs, self._n_threats), np.int8)
         elif self._turns.any():  # forget the turns round threats a UAV is a step clear of
             step = self.max_speed * self.dt
             self._turns[distance[:, self._n_others :] > self._clearance[self._n_others :] + step] = 0
