@@ -12,13 +12,14 @@ from stapp_sb3.evaluation import evaluate, scenario_env_config
 from stapp_sb3.policy import load_policy, shipped_policies
 from stapp_sb3.pretrained import manifest
 
-# Shipped name -> (public scenario set, least TCR, most CPBAA, most CPBAT): the measured TCR at shipping minus a
-# margin for float differences, and the collision targets of issue 4 where the policy meets them at shipping.
+# Shipped name -> (public scenario set, least TCR, most CPBAA, most CPBAT, largest distance ratio): the targets of
+# issue 4, which every shipped policy meets on its public set (TCR: the target, or the measured TCR at shipping
+# minus one episode where that is higher; the moving set has no distance ratio).
 EXPECTED = {
-    "maddpg-n3d2": ("public-n3d2.json", 0.98, 0.0010, 0.0020),
-    "maddpg-n3d2-moving": ("public-n3d2-moving.json", 0.98, 0.0020, 0.0090),
-    "maddpg-n5d4": ("public-n5d4.json", 0.86, 1.0, 1.0),
-    "td3-n5d4": ("public-n5d4.json", 0.96, 0.0020, 1.0),
+    "maddpg-n3d2": ("public-n3d2.json", 0.99, 0.0010, 0.0020, 1.15),
+    "maddpg-n3d2-moving": ("public-n3d2-moving.json", 0.99, 0.0020, 0.0090, None),
+    "maddpg-n5d4": ("public-n5d4.json", 0.96, 0.0020, 0.0030, 1.25),
+    "td3-n5d4": ("public-n5d4.json", 0.95, 0.0020, 0.0030, 1.25),
 }
 
 
@@ -32,13 +33,15 @@ def test_manifest_lists_every_shipped_zip():
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_shipped_policy_quality(shared_dir, name):
-    scenario_file, minimum_tcr, most_cpbaa, most_cpbat = EXPECTED[name]
+    scenario_file, minimum_tcr, most_cpbaa, most_cpbat, largest_ratio = EXPECTED[name]
     scenarios = load_scenarios(shared_dir / "scenarios" / scenario_file)
     env_config = scenario_env_config(scenarios)
     policy = load_policy(name, raw_env(**env_config))
     result = evaluate(policy, scenarios, env_config)
     assert result.summary["tcr"] >= minimum_tcr
     assert result.summary["cpbaa"] <= most_cpbaa and result.summary["cpbat"] <= most_cpbat
+    if largest_ratio is not None:
+        assert result.summary["distance_ratio"] <= largest_ratio
 
 
 def test_a_parameter_shared_policy_flies_twice_as_many_uavs(shared_dir):
