@@ -208,7 +208,7 @@ def write_scaling(
     ]
     for n, runs in results.items():
         finals = [run["final"] for run in runs]
-        convergence = [time for time in map(_time_to_convergence, runs) if time is not None]
+        convergence = [seconds for seconds in map(_time_to_convergence, runs) if seconds is not None]
         converged = f"{np.mean(convergence):.0f} ± {np.std(convergence):.0f}" if convergence else "not reached"
         classical = classical_summary(run_config(base, budget, out_dir, n_uavs=n, n_threats=threats_for(n)))
         lines.append(
@@ -243,7 +243,7 @@ def _plot_scaling(path: Path, results: dict[int, list[dict]]) -> None:
             )
             axis.set_title(key)
             axis.set_xlabel("timesteps")
-    convergence = {n: [t for t in map(_time_to_convergence, runs) if t is not None] for n, runs in results.items()}
+    convergence = {n: [s for s in map(_time_to_convergence, runs) if s is not None] for n, runs in results.items()}
     axes[4].bar(
         [str(n) for n in convergence],
         [np.mean(v) if v else 0.0 for v in convergence.values()],

@@ -28,6 +28,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.vec_env import VecEnv
 
+from stapp_sb3.arrival import ArrivalHold
 from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, save_yaml
 from stapp_sb3.envs.encoding import ENCODINGS
 from stapp_sb3.envs.mutapp import raw_env
@@ -161,12 +162,9 @@ class TrainConfig:
             )
         if self.time_limit is not None and self.time_limit <= 0:
             raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
-        target_radius = raw_env(**self.env_kwargs).sizes["target"]  # the env's own checks, before anything is written
-        if not 0 <= self.arrival_radius < target_radius:
-            raise ValueError(
-                f"arrival_radius: expected 0 (off) or a distance below the target radius {target_radius}, "
-                f"got {self.arrival_radius}"
-            )
+        env = raw_env(**self.env_kwargs)  # the env's own checks, before anything is written
+        if self.arrival_radius:
+            ArrivalHold.for_env(self.arrival_radius, env)  # refuses a radius outside (0, target radius)
 
     @property
     def env_kwargs(self) -> dict[str, Any]:

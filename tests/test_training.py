@@ -211,7 +211,8 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
         ({"gamma": 1.5}, r"gamma: expected a number in \(0, 1\]"),
         ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
         ({"n_uavs": 0}, "n_uavs"),
-        ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 \(off\) or a distance below the target radius 0.1"),
+        ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
+        ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),
     ],
 )

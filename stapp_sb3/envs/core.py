@@ -89,7 +89,7 @@ class StepRules:
         target_radius: float = TARGET_RADIUS,
         threat_radius: float = THREAT_RADIUS,
     ) -> None:
-        if sigma < 0:
+        if not sigma >= 0:  # NaN too
             raise ValueError(f"sigma: expected a non-negative number, got {sigma!r}")
         if n_targets < 1:
             raise ValueError(f"n_targets: expected at least one target, got {n_targets}")
