@@ -221,7 +221,7 @@ class MADDPGPolicy(BasePolicy):
     :param critic_lr_schedule: critic learning rate schedule (None: ``lr_schedule``)
     :param optimizer_class: optimizer of actors and critics
     :param optimizer_kwargs: its extra keyword arguments (None: ``fused=True`` for Adam where torch has it, one
-        kernel per parameter tensor instead of ~10 operations: +12% updates/s at N = 5 on one CPU thread)
+        kernel per parameter tensor instead of ~10 operations; ``{}`` for the plain one)
     """
 
     actor: MultiAgentActor
