@@ -97,9 +97,12 @@ def test_actor_of_uav_i_sees_only_its_own_observation(share):
         assert dependence[i] > 0 and th.all(dependence[np.arange(3) != i] == 0)
 
 
-def test_actor_update_uses_critic_i_at_its_own_action():
-    model = MADDPG("MlpPolicy", small_env(), **SMALL)
-    observations, stored, own = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2), th.rand(5, 3, 2)
+@pytest.mark.parametrize("share_critic", [True, False])
+@pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
+def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic):
+    model = algorithm("MlpPolicy", small_env(), share_critic=share_critic, **SMALL)
+    observations, stored = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2)
+    own = th.rand(5, 3, 2, requires_grad=True)
     expected = th.stack(
         [
             model.critic(observations, th.where(th.arange(3)[None, :, None] == i, own, stored))[0, :, i]
@@ -107,7 +110,12 @@ def test_actor_update_uses_critic_i_at_its_own_action():
         ],
         dim=1,
     )
-    th.testing.assert_close(model.critic.q_with_own_actions(observations, stored, own), expected)
+    q_own = model.critic.q_with_own_actions(observations, stored, own)
+    th.testing.assert_close(q_own, expected)
+    # The actor's gradient (eq. 4) flows through a_i = own_i only, the same as through the plain critic
+    (expected_gradient,) = th.autograd.grad(expected.sum(), own)
+    (gradient,) = th.autograd.grad(q_own.sum(), own)
+    th.testing.assert_close(gradient, expected_gradient)
 
 
 def test_target_networks_follow_by_polyak_averaging():

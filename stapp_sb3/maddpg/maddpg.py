@@ -153,6 +153,11 @@ class MADDPG(OffPolicyAlgorithm):
         self.actor_target = self.policy.actor_target
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
+        # Parameter lists of the update, built once (iterating modules costs ~20 us each time on the hot path)
+        self._actor_parameters = list(self.actor.parameters())
+        self._critic_parameters = list(self.critic.parameters())
+        self._target_parameters = [*self.critic_target.parameters(), *self.actor_target.parameters()]
+        self._online_parameters = self._critic_parameters + self._actor_parameters
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
@@ -180,7 +185,8 @@ class MADDPG(OffPolicyAlgorithm):
             # Eq. 3 for every agent i and critic: mean over the batch, summed over agents and critics.
             critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="none").mean(dim=1).sum()
             critic_losses.append(critic_loss.item())
-            self.critic.optimizer.zero_grad()
+            for parameter in self._critic_parameters:  # zero_grad(set_to_none=True) without the optimizer's wrapper
+                parameter.grad = None
             critic_loss.backward()
             self.critic.optimizer.step()
 
@@ -190,13 +196,13 @@ class MADDPG(OffPolicyAlgorithm):
                 q_own = self.critic.q_with_own_actions(replay.observations, replay.actions, policy_actions)  # (B, N)
                 actor_loss = -q_own.mean(dim=0).sum()
                 actor_losses.append(actor_loss.item())
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward(inputs=list(self.actor.parameters()))  # no gradients for the critic here
+                for parameter in self._actor_parameters:
+                    parameter.grad = None
+                actor_loss.backward(inputs=self._actor_parameters)  # no gradients for the critic here
                 self.actor.optimizer.step()
                 # Polyak: theta' <- (1 - tau) theta' + tau theta, every parameter in one call (a lerp towards theta)
                 with th.no_grad():
-                    targets = [*self.critic_target.parameters(), *self.actor_target.parameters()]
-                    th._foreach_lerp_(targets, [*self.critic.parameters(), *self.actor.parameters()], self.tau)
+                    th._foreach_lerp_(self._target_parameters, self._online_parameters, self.tau)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if actor_losses:

@@ -44,21 +44,27 @@ class StackedMLP(nn.Module):
             self.biases.append(nn.Parameter(th.empty(n_members, 1, fan_out).uniform_(-bound, bound)))
         self.activation = activation_fn()
         self.squash_output = squash_output
+        # (weight, bias) per layer as a plain tuple: ParameterList indexing costs ~4 us a call on the hot path.
+        # The Parameter objects stay the same through optimizers, polyak, load_state_dict and .to().
+        self.layers = tuple(zip(self.weights, self.biases))
 
-    def forward(self, inputs: th.Tensor, members: slice = slice(None), start: int = 0) -> th.Tensor:
-        """Run ``members`` from layer ``start`` on; ``start=1`` takes first-layer outputs (after activation)."""
+    def forward(
+        self, inputs: th.Tensor, members: slice = slice(None), start: int = 0, stop: int | None = None
+    ) -> th.Tensor:
+        """Run ``members`` through layers ``start`` up to ``stop`` (None: the output layer). Hidden layers' outputs
+        are activated: ``start=1`` takes first-layer outputs, ``stop=-1`` gives the last hidden layer's."""
         hidden = inputs
-        last = len(self.weights) - 1
         every = members == slice(None)  # the parameters themselves: a slice of all of them costs a backward copy
-        for layer in range(start, last + 1):
-            bias, weight = self.biases[layer], self.weights[layer]
+        last = len(self.layers) - 1
+        for layer in range(last + 1)[start:stop]:
+            weight, bias = self.layers[layer]
             if not every:
                 bias, weight = bias[members], weight[members]
             # (members, batch, fan_in) @ (members, fan_in, fan_out)
             hidden = th.baddbmm(bias, hidden, weight)
             if layer < last:
                 hidden = self.activate(hidden)
-        return th.tanh(hidden) if self.squash_output else hidden
+        return th.tanh(hidden) if self.squash_output and stop is None else hidden
 
     def activate(self, hidden: th.Tensor) -> th.Tensor:
         """The activation, in place for ReLU (``hidden`` must be a fresh result that no backward pass needs)."""
@@ -93,8 +99,8 @@ class MultiAgentActor(nn.Module):
         batch, obs_dim = observations.shape[0], observations.shape[-1]
         if self.shared:
             # The one-hot input adds row i of the first layer's index block: o_i @ W[:obs] + (W[obs:][i] + b).
-            weight, bias = self.net.weights[0][0], self.net.biases[0][0]
-            hidden = th.matmul(observations, weight[:obs_dim]) + (weight[obs_dim:] + bias)  # (batch, n_agents, H)
+            weight, bias = (parameter[0] for parameter in self.net.layers[0])
+            hidden = th.matmul(observations, weight[:obs_dim]).add_(weight[obs_dim:] + bias)  # (batch, n_agents, H)
             hidden = self.net.activate(hidden).reshape(1, batch * self.n_agents, -1)  # in place before the view
             return self.net(hidden, start=1).reshape(batch, self.n_agents, -1)
         return self.net(observations.transpose(0, 1)).transpose(0, 1)  # (agents, batch, .) per member
@@ -166,7 +172,7 @@ class CentralizedCritic(nn.Module):
     def forward(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         batch, n = observations.shape[0], self.n_agents
         inputs = th.cat([observations.reshape(batch, -1), actions.reshape(batch, -1)], dim=-1)  # (batch, in)
-        q_values = self.net(inputs.expand(self.net.weights[0].shape[0], -1, -1))
+        q_values = self.net(inputs.expand(self.net.layers[0][0].shape[0], -1, -1))
         if self.shared:
             return q_values  # heads are agents: (n_critics, batch, N)
         return q_values.reshape(self.n_critics, n, batch).transpose(1, 2)  # (n_critics * N, batch, 1) -> (c, batch, N)
@@ -185,22 +191,26 @@ class CentralizedCritic(nn.Module):
         """
         batch, n = observations.shape[0], self.n_agents
         members = slice(0, 1) if self.shared else slice(0, n)  # the first critic of each agent
-        weight, bias = self.net.weights[0][members], self.net.biases[0][members]  # (M, in, H), (M, 1, H)
+        weight, bias = (parameter[members] for parameter in self.net.layers[0])  # (M, in, H), (M, 1, H)
         inputs = th.cat([observations.reshape(batch, -1), stored_actions.reshape(batch, -1)], dim=-1)
         base = th.baddbmm(bias, inputs.expand(weight.shape[0], -1, -1), weight)  # (M, batch, H)
         action_dim = stored_actions.shape[-1]
         action_rows = weight[:, weight.shape[1] - n * action_dim :].reshape(weight.shape[0], n, action_dim, -1)
         change = own_actions - stored_actions  # (batch, N, action_dim)
+        variants_first = change.transpose(0, 1)  # (N, batch, action_dim)
         if self.shared:
-            # Variant i for every sample, variants first so that no layout copy is needed:
-            # (i, batch, H) -> trunk -> (i, batch, head j) -> head i of variant i -> (batch, N)
-            hidden = base + th.bmm(change.transpose(0, 1), action_rows[0])
-            q_all = self.net(self.net.activate(hidden).reshape(1, n * batch, -1), members, start=1)
-            return th.diagonal(q_all.reshape(n, batch, n), dim1=0, dim2=2)
+            # Variant i of every sample, variants first so that no layout copy is needed: (i, batch, H)
+            hidden = self.net.activate(th.baddbmm(base, variants_first, action_rows[0]))
+            # The trunk's hidden layers on all variants in one pass: (1, i * batch, H) -> (i, batch, H)
+            hidden = self.net(hidden.reshape(1, n * batch, -1), members, start=1, stop=-1).reshape(n, batch, -1)
+            # Only head i of variant i is used: (i, batch, H) @ (i, H, 1) + b_i -> (batch, N)
+            head_weights, head_biases = (parameter[0] for parameter in self.net.layers[-1])  # (H, N), (1, N)
+            q_own = th.baddbmm(head_biases.reshape(n, 1, 1), hidden, head_weights.t().unsqueeze(-1))
+            return q_own[..., 0].t()
         # Member i is agent i's critic and sees only its own variant: (N, batch, H)
         own_rows = action_rows[th.arange(n), th.arange(n)]  # (N, action_dim, H)
-        hidden = base + th.einsum("bia,iah->ibh", change, own_rows)
-        return self.net(self.net.activate(hidden), members, start=1)[..., 0].transpose(0, 1)
+        hidden = self.net.activate(th.baddbmm(base, variants_first, own_rows))
+        return self.net(hidden, members, start=1)[..., 0].transpose(0, 1)
 
 
 class MADDPGPolicy(BasePolicy):
