@@ -2,10 +2,13 @@
 
 Compares, in one process with interleaved repeats (medians reported):
 - SB3's TD3 with parameter sharing (each VecEnv row is one agent's transition), the reference of issue 3;
-- our MATD3 and MADDPG (joint transitions, centralized critics, networks batched over agents);
-- per-agent-loop MADDPG and MATD3 written here: the same maths with one actor and one (or two) critic modules per
-  agent and a Python loop over agents in the update, the way MADDPG is usually written; each of our algorithms is
-  compared with the loop of its own maths.
+- our MATD3 and MADDPG (joint transitions, centralized critics, networks batched over agents), on their defaults:
+  one shared actor with a UAV-index input, one shared critic trunk with a Q head per UAV;
+- the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
+  for MATD3) per UAV, stacked;
+- per-agent-loop MADDPG and MATD3 written here: the losses and update of eqs. 3-4 with one actor and one (or two)
+  critic modules per agent and a Python loop over agents, the way MADDPG is usually written (Lowe et al.'s model:
+  the same model as "separate networks"); each of our algorithms is compared with the loop of its own update.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
 vector step, 2 x 128 networks.
@@ -114,6 +117,9 @@ class PerAgentLoop:
                         p_target.mul_(1 - self.tau).add_(self.tau * p)
 
 
+SEPARATE = " (separate networks)"
+
+
 def build(name: str, n_uavs: int):
     env = make_vec_env(N_ENVS, seed=0, n_uavs=n_uavs, n_threats=2 if n_uavs == 3 else 4)
     common = dict(
@@ -128,7 +134,9 @@ def build(name: str, n_uavs: int):
         seed=0,
         device="cpu",
     )
-    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name]
+    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name.removesuffix(SEPARATE)]
+    if name.endswith(SEPARATE):
+        common.update(share_actor=False, share_critic=False)
     model = algorithm("MlpPolicy", env, **common)
     model.learn(env.num_envs * 300)  # fill the buffer, warm up
     model.set_logger(configure(None, [""]))
@@ -161,10 +169,12 @@ def main() -> None:
         f"torch {th.__version__}, {th.get_num_threads()} threads; {N_ENVS} sub-envs, batch {BATCH}, 2x128 nets;"
         f" {args.repeats} interleaved repeats, medians"
     )
+    floors: list[str] = []
     print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs its per-agent loop |")
     print("|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
-        models = {name: build(name, n_uavs) for name in ("td3", "matd3", "maddpg")}
+        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE)
+        models = {name: build(name, n_uavs) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
         loops = {
             "per-agent loop (maddpg)": PerAgentLoop(n_uavs, obs_dim),
@@ -188,9 +198,13 @@ def main() -> None:
         for name in updates:
             steps = f"{env_rate[name]:.0f}" if name in env_rate else "-"
             ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
-            reference = f"per-agent loop ({name})"
+            reference = f"per-agent loop ({name.removesuffix(SEPARATE)})"
             loop_ratio = f"{update_rate[name] / update_rate[reference]:.1f}x" if reference in update_rate else "-"
             print(f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio} |")
+        # The same update on 4 joint transitions: what is left is Python, autograd and dispatch, not arithmetic
+        floor = statistics.median(time_updates(lambda m=models["matd3"]: m.train(1, 4), n_updates) for _ in range(3))
+        floors.append(f"N = {n_uavs}: {1e3 / update_rate['matd3']:.2f} ms at batch {BATCH}, {1e3 / floor:.2f} ms at 4")
+    print("MATD3 update time (medians):", "; ".join(floors))
 
 
 if __name__ == "__main__":
