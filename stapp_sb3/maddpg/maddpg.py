@@ -153,7 +153,7 @@ class MADDPG(OffPolicyAlgorithm):
         self.actor_target = self.policy.actor_target
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
-        # Parameter lists of the update, built once (iterating modules costs ~20 us each time on the hot path)
+        # Parameter lists of the update, built once: iterating modules is Python work on every gradient step
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
         self._target_parameters = [*self.critic_target.parameters(), *self.actor_target.parameters()]

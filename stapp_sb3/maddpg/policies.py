@@ -44,8 +44,9 @@ class StackedMLP(nn.Module):
             self.biases.append(nn.Parameter(th.empty(n_members, 1, fan_out).uniform_(-bound, bound)))
         self.activation = activation_fn()
         self.squash_output = squash_output
-        # (weight, bias) per layer as a plain tuple: ParameterList indexing costs ~4 us a call on the hot path.
-        # The Parameter objects stay the same through optimizers, polyak, load_state_dict and .to().
+        # (weight, bias) per layer as a plain tuple: indexing a ParameterList is Python work on every layer call.
+        # The Parameter objects stay the same through optimizers, polyak, load_state_dict and .to() (not through
+        # load_state_dict(assign=True), which this package does not use).
         self.layers = tuple(zip(self.weights, self.biases))
 
     def forward(
