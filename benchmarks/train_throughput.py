@@ -201,7 +201,8 @@ def main() -> None:
             reference = f"per-agent loop ({name.removesuffix(SEPARATE)})"
             loop_ratio = f"{update_rate[name] / update_rate[reference]:.1f}x" if reference in update_rate else "-"
             print(f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio} |")
-        # The same update on 4 joint transitions: what is left is Python, autograd and dispatch, not arithmetic
+        # The same update on 4 joint transitions: what is left does not scale with the batch (Python, autograd,
+        # dispatch, and Adam over all parameters)
         floor = statistics.median(time_updates(lambda m=models["matd3"]: m.train(1, 4), n_updates) for _ in range(3))
         floors.append(f"N = {n_uavs}: {1e3 / update_rate['matd3']:.2f} ms at batch {BATCH}, {1e3 / floor:.2f} ms at 4")
     print("MATD3 update time (medians):", "; ".join(floors))
