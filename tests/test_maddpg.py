@@ -214,3 +214,9 @@ def test_row_noise_draws_what_sb3s_vectorized_noise_draws():
         np.testing.assert_array_equal(rows(), step)
     model = MATD3("MlpPolicy", small_env(), action_noise=base, **SMALL).learn(100)
     assert isinstance(model.action_noise, RowsNormalActionNoise)
+
+
+@pytest.mark.parametrize("net_arch", [[], [0], [64, -1]])
+def test_net_arch_needs_hidden_layers(net_arch):
+    with pytest.raises(ValueError, match=r"net_arch: expected one or more hidden layer sizes >= 1"):
+        MADDPG("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": net_arch}))

@@ -268,6 +268,9 @@ class MADDPGPolicy(BasePolicy):
             raise ValueError(f"action_space: MADDPG needs a flat Box, got {action_space}")
         self.n_agents = n_agents
         self.net_arch = list(net_arch) if net_arch is not None else [128, 128]
+        if not self.net_arch or any(not isinstance(size, int) or size < 1 for size in self.net_arch):
+            # eq. 4's first-layer correction and the shared actor's index block need a hidden layer
+            raise ValueError(f"net_arch: expected one or more hidden layer sizes >= 1, got {net_arch!r}")
         self.activation_fn = activation_fn
         self.share_actor = share_actor
         self.share_critic = share_critic
