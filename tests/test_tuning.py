@@ -35,7 +35,7 @@ from stapp_sb3.tuning import (
 )
 from stapp_sb3.tuning import objective as objective_module
 from stapp_sb3.tuning.storage import redacted, worker_identity
-from stapp_sb3.tuning.study import make_pruner
+from stapp_sb3.tuning.study import SurplusTrial, make_pruner, within_size
 
 REPO_DIR = Path(__file__).resolve().parents[1]
 TINY_TRAIN = {
@@ -328,11 +328,31 @@ def test_multi_objective_study_gives_two_values_and_a_pareto_front(tmp_path):
 
 def test_two_workers_on_one_journal(tmp_path):
     study = run_study("pair", tiny_study_config(), n_trials=4, workers=2, log_dir=str(tmp_path))
-    trials = study.get_trials()
-    assert sorted(trial.number for trial in trials) == [0, 1, 2, 3]
-    assert [trial.state for trial in trials] == [TrialState.COMPLETE] * 4
+    trials = exactly_four_complete(study)
     pids = {trial.user_attrs["worker"]["pid"] for trial in trials}
     assert len(pids) == 2 and os.getpid() not in pids
+
+
+def exactly_four_complete(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    """The study's 4 COMPLETE trials; anything else is a surplus trial of a lost race, ended before training."""
+    complete = study.get_trials(states=(TrialState.COMPLETE,))
+    assert len(complete) == 4
+    others = [trial for trial in study.get_trials() if trial.state != TrialState.COMPLETE]
+    assert all(trial.state == TrialState.FAIL and trial.user_attrs.get("surplus") for trial in others)
+    return complete
+
+
+def test_a_trial_after_the_study_is_full_is_surplus(tmp_path):
+    study = journal_study(tmp_path, "full", tiny_study_config())
+    for value in (0.5, 0.6):
+        study.add_trial(optuna.trial.create_trial(value=value))
+    trained = []
+    objective = within_size(lambda trial: trained.append(trial.number) or 1.0, study, n_trials=2)
+    study.optimize(objective, n_trials=1, catch=(SurplusTrial,))
+    late = study.get_trials()[-1]
+    assert trained == [] and late.state == TrialState.FAIL and late.user_attrs["surplus"] is True
+    study.optimize(within_size(lambda trial: trained.append(trial.number) or 1.0, study, n_trials=3), n_trials=1)
+    assert trained == [3]  # the FAIL trial does not count: room for a third
 
 
 @pytest.mark.postgres
@@ -344,9 +364,7 @@ def test_two_workers_on_postgres():
     study_config = tiny_study_config()
     try:
         study = run_study(name, study_config, n_trials=4, workers=2, storage_url=url, log_dir="logs/test_tuning")
-        trials = study.get_trials()
-        assert sorted(trial.number for trial in trials) == [0, 1, 2, 3]
-        assert [trial.state for trial in trials] == [TrialState.COMPLETE] * 4
+        trials = exactly_four_complete(study)
         assert len({trial.user_attrs["worker"]["pid"] for trial in trials}) == 2
     finally:
         optuna.delete_study(study_name=name, storage=open_storage(url, name, "logs", 60, 180, 2))

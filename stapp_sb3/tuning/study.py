@@ -3,6 +3,10 @@
 ``n_trials`` is the size of the study, not of this run: a worker starts a trial only while the study holds fewer
 than ``n_trials`` trials that are COMPLETE, PRUNED or RUNNING, so rerunning the same command resumes a study and
 adds nothing to a finished one. FAIL trials (dead workers, crashes) do not count; their reruns do.
+
+Two workers can both see room for one more trial and both start one. Trial numbers are given out in order by the
+storage, so the later one finds ``n_trials`` counted trials numbered before it, and ends at once as FAIL with the
+user attribute ``surplus`` (``SurplusTrial``) instead of training: the study ends with exactly ``n_trials``.
 """
 
 from __future__ import annotations
@@ -99,6 +103,23 @@ def counted_trials(study: optuna.Study) -> int:
     return len(study.get_trials(deepcopy=False, states=COUNTED_STATES))
 
 
+class SurplusTrial(Exception):
+    """A trial started while the study already counted ``n_trials`` earlier ones (see the module docstring)."""
+
+
+def within_size(objective: TrialObjective, study: optuna.Study, n_trials: int):
+    """``objective``, except for a trial numbered after ``n_trials`` counted ones: that one raises ``SurplusTrial``."""
+
+    def objective_within_size(trial: optuna.Trial) -> float | tuple[float, float]:
+        counted = study.get_trials(deepcopy=False, states=COUNTED_STATES)
+        if sum(other.number < trial.number for other in counted) >= n_trials:
+            trial.set_user_attr("surplus", True)
+            raise SurplusTrial(f"trial {trial.number}: the study already counts {n_trials} trials before it")
+        return objective(trial)
+
+    return objective_within_size
+
+
 def print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
     values = "-" if trial.values is None else ", ".join(f"{value:.4f}" for value in trial.values)
     params = ", ".join(
@@ -123,12 +144,12 @@ def run_worker(
         sampler=make_sampler(study_config, seed),
         pruner=make_pruner(study_config),
     )
-    objective = TrialObjective(study_config, study_name, log_dir)
+    objective = within_size(TrialObjective(study_config, study_name, log_dir), study, n_trials)
     while True:
         recover_dead_trials(study, storage, study_config)
         if counted_trials(study) >= n_trials:
             return
-        study.optimize(objective, n_trials=1, callbacks=[print_trial], gc_after_trial=True)
+        study.optimize(objective, n_trials=1, callbacks=[print_trial], catch=(SurplusTrial,), gc_after_trial=True)
 
 
 def run_study(
