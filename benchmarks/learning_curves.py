@@ -2,9 +2,12 @@
 
 Reads each run folder's ``evaluations.json`` (written by ``stapp train``; GLOB matches run folders), puts every
 group's runs on a common wall-time grid (each run's last value carried forward), prints a table and writes a PNG.
+With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N fresh random layouts (seed
+``--final-seed``, the run's own env config), as ``stapp evaluate`` does: rare events such as collisions need more
+episodes than the evaluations during training have.
 
     python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
-        --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png
+        --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png --final-episodes 3000
 """
 
 from __future__ import annotations
@@ -18,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 
-def load_group(pattern: str) -> list[list[dict]]:
-    runs = [evaluations(Path(path)) for path in sorted(glob.glob(pattern)) if (Path(path) / "config.yaml").exists()]
-    if not runs:
+def run_folders(pattern: str) -> list[Path]:
+    folders = [Path(path) for path in sorted(glob.glob(pattern)) if (Path(path) / "config.yaml").exists()]
+    if not folders:
         raise SystemExit(f"no run folders match {pattern!r}")
-    return runs
+    return folders
 
 
 def evaluations(run_dir: Path) -> list[dict]:
@@ -76,14 +79,52 @@ def summary_row(label: str, runs: list[list[dict]], window: float, threshold: fl
     return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
 
 
+def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
+    """The run's final model on ``episodes`` random layouts of its own env config."""
+    from stapp_sb3.envs.mutapp import raw_env
+    from stapp_sb3.evaluation import evaluate_random
+    from stapp_sb3.policy import load_policy
+    from stapp_sb3.training import load_train_config
+
+    config = load_train_config(run_dir / "config.yaml")
+    model = run_dir / "final_model.zip"
+    if not model.exists():
+        raise SystemExit(f"{run_dir}: no final_model.zip (is the run still training?)")
+    policy = load_policy(f"{config.algo}:{model}", raw_env(**config.env_kwargs))
+    return evaluate_random(policy, episodes, seed, config.env_kwargs).summary
+
+
+def final_row(label: str, summaries: list[dict]) -> str:
+    def cell(key: str, percent: bool) -> str:
+        if any(summary[key] is None for summary in summaries):  # no distance optimum where targets move
+            return "-"
+        values = np.array([summary[key] for summary in summaries], dtype=float) * (100 if percent else 1)
+        unit = "%" if percent else ""
+        return f"{values.mean():.3f}{unit} ± {values.std():.3f}{unit}"
+
+    cells = [
+        " / ".join(f"{summary['tcr']:.3f}" for summary in summaries),
+        cell("tcr", False),
+        cell("cpbaa", True),
+        cell("cpbat", True),
+        cell("distance_ratio", False),
+    ]
+    return f"| {label} | {len(summaries)} | " + " | ".join(cells) + " |"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--group", action="append", required=True, metavar="LABEL=GLOB", help="runs of one curve")
     parser.add_argument("--out", type=Path, required=True, help="PNG to write")
     parser.add_argument("--window", type=float, default=300.0, help="seconds of the late-training average")
     parser.add_argument("--threshold", type=float, default=0.95, help="TCR whose first wall time is reported")
+    parser.add_argument("--final-episodes", type=int, default=0, help="fly each final model on N layouts (0: no)")
+    parser.add_argument("--final-seed", type=int, default=11, help="seed of those layouts")
     args = parser.parse_args()
-    groups = {label: load_group(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
+    if args.final_episodes < 0:
+        parser.error(f"--final-episodes: expected a number >= 0, got {args.final_episodes}")
+    folders = {label: run_folders(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
+    groups = {label: [evaluations(folder) for folder in runs] for label, runs in folders.items()}
 
     import matplotlib
 
@@ -114,6 +155,14 @@ def main() -> None:
     for label, runs in groups.items():
         print(summary_row(label, runs, args.window, args.threshold))
     print(f"wrote {args.out}")
+    if args.final_episodes:
+        print(
+            f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}), mean ± std over runs:\n"
+            "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | distance ratio |\n|---|---|---|---|---|---|---|"
+        )
+        for label, runs in folders.items():
+            summaries = [final_model_summary(folder, args.final_episodes, args.final_seed) for folder in runs]
+            print(final_row(label, summaries), flush=True)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +16,7 @@ from stapp_sb3 import mutapp_v0
 from stapp_sb3.cli import main
 from stapp_sb3.config import config_from_dict
 from stapp_sb3.envs.encoding import AssignmentEncoding
+from stapp_sb3.evaluation import evaluate_random
 from stapp_sb3.policy import load_policy
 from stapp_sb3.safety import SafetyFilter
 from stapp_sb3.training import TrainConfig, latest_checkpoint, load_train_config, train
@@ -261,3 +265,23 @@ def test_matd3_trains_to_quality_in_20_minutes(shared_dir, tmp_path):
     history = train(config).eval_history
     assert max(entry["tcr"] for entry in history) >= 0.95
     assert all(entry["tcr"] >= 0.9 for entry in history if entry["wall_seconds"] >= 900)
+
+
+def test_learning_curves_flies_each_final_model(tmp_path):
+    """benchmarks/learning_curves.py --final-episodes: each run's final model on fresh layouts of its own env."""
+    runs = {algo: train(tiny_config(tmp_path / algo, algo=algo)).run_dir for algo in ("td3", "matd3")}
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_curves.py"
+    groups = [argument for algo in runs for argument in ("--group", f"{algo.upper()}={tmp_path / algo}/*")]
+    command = [sys.executable, str(script), *groups, "--out", str(tmp_path / "curves.png")]
+    printed = subprocess.run([*command, "--final-episodes", "5", "--final-seed", "3"], capture_output=True, text=True)
+    assert printed.returncode == 0, printed.stderr
+    assert (tmp_path / "curves.png").is_file()
+    final_table = printed.stdout.split("Final models on 5 random layouts (seed 3)")[1].splitlines()
+    for algo, run_dir in runs.items():
+        env = mutapp_v0.raw_env(max_steps=10)
+        expected = evaluate_random(load_policy(f"{algo}:{run_dir / 'final_model.zip'}", env), 5, 3, env.config)
+        tcr, cpbaa = expected.summary["tcr"], 100 * expected.summary["cpbaa"]
+        row = f"| {algo.upper()} | 1 | {tcr:.3f} | {tcr:.3f} ± 0.000 | {cpbaa:.3f}%"
+        assert any(line.startswith(row) for line in final_table), (row, final_table)
+    refused = subprocess.run([*command, "--final-episodes", "-1"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "--final-episodes" in refused.stderr
