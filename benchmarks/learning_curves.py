@@ -2,6 +2,7 @@
 
 Reads each run folder's ``evaluations.json`` (written by ``stapp train``; GLOB matches run folders), puts every
 group's runs on a common wall-time grid (each run's last value carried forward), prints a table and writes a PNG.
+With ``--early S`` it also prints each group's mean evaluation over the first S seconds (how a group starts).
 With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N fresh random layouts (seed
 ``--final-seed``, the run's own env config), as ``stapp evaluate`` does: rare events such as collisions need more
 episodes than the evaluations during training have.
@@ -16,6 +17,7 @@ import argparse
 import csv
 import glob
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +81,18 @@ def summary_row(label: str, runs: list[list[dict]], window: float, threshold: fl
     return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
 
 
+def early_row(label: str, runs: list[list[dict]], seconds: float) -> str:
+    """Each run's mean TCR, CPBAA and CPBAT over its evaluations in the first ``seconds``; mean ± std over runs."""
+    early = [[entry for entry in run if entry["wall_seconds"] <= seconds] for run in runs]
+    if any(not entries for entries in early):
+        raise SystemExit(f"{label}: a run has no evaluation in the first {seconds:.0f} s")
+    cells = []
+    for key, scale, unit in (("tcr", 1, ""), ("cpbaa", 100, "%"), ("cpbat", 100, "%")):
+        means = np.array([np.mean([entry[key] for entry in entries]) for entries in early]) * scale
+        cells.append(f"{means.mean():.3f}{unit} ± {means.std():.3f}{unit}")
+    return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
+
+
 def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
     """The run's final model on ``episodes`` random layouts of its own env config."""
     from stapp_sb3.envs.mutapp import raw_env
@@ -118,11 +132,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="PNG to write")
     parser.add_argument("--window", type=float, default=300.0, help="seconds of the late-training average")
     parser.add_argument("--threshold", type=float, default=0.95, help="TCR whose first wall time is reported")
+    parser.add_argument("--early", type=float, default=0.0, help="also average the first S seconds (0: no)")
     parser.add_argument("--final-episodes", type=int, default=0, help="fly each final model on N layouts (0: no)")
     parser.add_argument("--final-seed", type=int, default=11, help="seed of those layouts")
     args = parser.parse_args()
-    if args.final_episodes < 0:
-        parser.error(f"--final-episodes: expected a number >= 0, got {args.final_episodes}")
+    for flag, value in (("--early", args.early), ("--final-episodes", args.final_episodes)):
+        if value < 0:
+            parser.error(f"{flag}: expected a number >= 0, got {value}")
     folders = {label: run_folders(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
     groups = {label: [evaluations(folder) for folder in runs] for label, runs in folders.items()}
 
@@ -137,7 +153,9 @@ def main() -> None:
     for label, runs in groups.items():
         for axis, key in zip(axes, ("tcr", "cpbaa", "cpbat")):
             values = np.array([on_grid(run, key, grid) for run in runs])
-            mean, std = np.nanmean(values, axis=0), np.nanstd(values, axis=0)
+            with warnings.catch_warnings():  # grid times before any run's first evaluation are all NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                mean, std = np.nanmean(values, axis=0), np.nanstd(values, axis=0)
             axis.plot(grid / 60, mean, label=f"{label} (n={len(runs)})")
             axis.fill_between(grid / 60, mean - std, mean + std, alpha=0.2)
             axis.set_title(key.upper())
@@ -155,6 +173,13 @@ def main() -> None:
     for label, runs in groups.items():
         print(summary_row(label, runs, args.window, args.threshold))
     print(f"wrote {args.out}")
+    if args.early:
+        print(
+            f"\nMean over the evaluations of the first {args.early:.0f} s, mean ± std over runs:\n"
+            "| group | runs | TCR | CPBAA | CPBAT |\n|---|---|---|---|---|"
+        )
+        for label, runs in groups.items():
+            print(early_row(label, runs, args.early))
     if args.final_episodes:
         print(
             f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}), mean ± std over runs:\n"

@@ -268,18 +268,25 @@ def test_matd3_trains_to_quality_in_20_minutes(shared_dir, tmp_path):
 
 
 def test_learning_curves_flies_each_final_model(tmp_path):
-    """benchmarks/learning_curves.py --final-episodes: each run's final model on fresh layouts of its own env."""
-    runs = {algo: train(tiny_config(tmp_path / algo, algo=algo)).run_dir for algo in ("td3", "matd3")}
+    """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations, and
+    --final-episodes flies each run's final model on fresh layouts of its own env."""
+    results = {algo: train(tiny_config(tmp_path / algo, algo=algo)) for algo in ("td3", "matd3")}
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_curves.py"
-    groups = [argument for algo in runs for argument in ("--group", f"{algo.upper()}={tmp_path / algo}/*")]
+    groups = [argument for algo in results for argument in ("--group", f"{algo.upper()}={tmp_path / algo}/*")]
     command = [sys.executable, str(script), *groups, "--out", str(tmp_path / "curves.png")]
-    printed = subprocess.run([*command, "--final-episodes", "5", "--final-seed", "3"], capture_output=True, text=True)
+    options = ["--early", "3600", "--final-episodes", "5", "--final-seed", "3"]
+    printed = subprocess.run([*command, *options], capture_output=True, text=True)
     assert printed.returncode == 0, printed.stderr
     assert (tmp_path / "curves.png").is_file()
-    final_table = printed.stdout.split("Final models on 5 random layouts (seed 3)")[1].splitlines()
-    for algo, run_dir in runs.items():
+    early_table, final_table = (
+        part.splitlines() for part in printed.stdout.split("first 3600 s")[1].split("Final models on 5 random layouts")
+    )
+    for algo, result in results.items():
+        early_tcr = np.mean([entry["tcr"] for entry in result.eval_history])  # all within the first hour
+        assert any(line.startswith(f"| {algo.upper()} | 1 | {early_tcr:.3f} ± 0.000 |") for line in early_table)
         env = mutapp_v0.raw_env(max_steps=10)
-        expected = evaluate_random(load_policy(f"{algo}:{run_dir / 'final_model.zip'}", env), 5, 3, env.config)
+        model = result.run_dir / "final_model.zip"
+        expected = evaluate_random(load_policy(f"{algo}:{model}", env), 5, 3, env.config)
         tcr, cpbaa = expected.summary["tcr"], 100 * expected.summary["cpbaa"]
         row = f"| {algo.upper()} | 1 | {tcr:.3f} | {tcr:.3f} ± 0.000 | {cpbaa:.3f}%"
         assert any(line.startswith(row) for line in final_table), (row, final_table)
