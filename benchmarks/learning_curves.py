@@ -86,11 +86,18 @@ def early_row(label: str, runs: list[list[dict]], seconds: float) -> str:
     early = [[entry for entry in run if entry["wall_seconds"] <= seconds] for run in runs]
     if any(not entries for entries in early):
         raise SystemExit(f"{label}: a run has no evaluation in the first {seconds:.0f} s")
-    cells = []
-    for key, scale, unit in (("tcr", 1, ""), ("cpbaa", 100, "%"), ("cpbat", 100, "%")):
-        means = np.array([np.mean([entry[key] for entry in entries]) for entries in early]) * scale
-        cells.append(f"{means.mean():.3f}{unit} ± {means.std():.3f}{unit}")
+    means = {
+        key: [np.mean([entry[key] for entry in entries]) for entries in early] for key in ("tcr", "cpbaa", "cpbat")
+    }
+    cells = [mean_std(means["tcr"]), mean_std(means["cpbaa"], percent=True), mean_std(means["cpbat"], percent=True)]
     return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
+
+
+def mean_std(values: list[float], percent: bool = False) -> str:
+    """``values`` (one per run) as mean ± std, in percent for collision rates."""
+    array = np.array(values, dtype=float) * (100 if percent else 1)
+    unit = "%" if percent else ""
+    return f"{array.mean():.3f}{unit} ± {array.std():.3f}{unit}"
 
 
 def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
@@ -109,19 +116,16 @@ def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
 
 
 def final_row(label: str, summaries: list[dict]) -> str:
-    def cell(key: str, percent: bool) -> str:
-        if any(summary[key] is None for summary in summaries):  # no distance optimum where targets move
-            return "-"
-        values = np.array([summary[key] for summary in summaries], dtype=float) * (100 if percent else 1)
-        unit = "%" if percent else ""
-        return f"{values.mean():.3f}{unit} ± {values.std():.3f}{unit}"
+    def cell(key: str, percent: bool = False) -> str:
+        values = [summary[key] for summary in summaries]
+        return "-" if None in values else mean_std(values, percent)  # no distance optimum where targets move
 
     cells = [
         " / ".join(f"{summary['tcr']:.3f}" for summary in summaries),
-        cell("tcr", False),
-        cell("cpbaa", True),
-        cell("cpbat", True),
-        cell("distance_ratio", False),
+        cell("tcr"),
+        cell("cpbaa", percent=True),
+        cell("cpbat", percent=True),
+        cell("distance_ratio"),
     ]
     return f"| {label} | {len(summaries)} | " + " | ".join(cells) + " |"
 
