@@ -347,11 +347,15 @@ def test_a_trial_after_the_study_is_full_is_surplus(tmp_path):
     for value in (0.5, 0.6):
         study.add_trial(optuna.trial.create_trial(value=value))
     trained = []
-    objective = within_size(lambda trial: trained.append(trial.number) or 1.0, study, n_trials=2)
-    study.optimize(objective, n_trials=1, catch=(SurplusTrial,))
+
+    def train(trial: optuna.Trial) -> float:
+        trained.append(trial.number)
+        return 1.0
+
+    study.optimize(within_size(train, study, n_trials=2), n_trials=1, catch=(SurplusTrial,))
     late = study.get_trials()[-1]
     assert trained == [] and late.state == TrialState.FAIL and late.user_attrs["surplus"] is True
-    study.optimize(within_size(lambda trial: trained.append(trial.number) or 1.0, study, n_trials=3), n_trials=1)
+    study.optimize(within_size(train, study, n_trials=3), n_trials=1)
     assert trained == [3]  # the FAIL trial does not count: room for a third
 
 

@@ -99,8 +99,10 @@ def recover_dead_trials(study: optuna.Study, storage: BaseStorage, study_config:
     return [trial for trial in study.get_trials(deepcopy=False, states=(TrialState.FAIL,)) if trial.number in running]
 
 
-def counted_trials(study: optuna.Study) -> int:
-    return len(study.get_trials(deepcopy=False, states=COUNTED_STATES))
+def counted_trials(study: optuna.Study, before: int | None = None) -> int:
+    """Trials that count towards the study's size; with ``before``, only those numbered before it."""
+    counted = study.get_trials(deepcopy=False, states=COUNTED_STATES)
+    return len(counted) if before is None else sum(trial.number < before for trial in counted)
 
 
 class SurplusTrial(Exception):
@@ -111,8 +113,7 @@ def within_size(objective: TrialObjective, study: optuna.Study, n_trials: int):
     """``objective``, except for a trial numbered after ``n_trials`` counted ones: that one raises ``SurplusTrial``."""
 
     def objective_within_size(trial: optuna.Trial) -> float | tuple[float, float]:
-        counted = study.get_trials(deepcopy=False, states=COUNTED_STATES)
-        if sum(other.number < trial.number for other in counted) >= n_trials:
+        if counted_trials(study, before=trial.number) >= n_trials:
             trial.set_user_attr("surplus", True)
             raise SurplusTrial(f"trial {trial.number}: the study already counts {n_trials} trials before it")
         return objective(trial)
