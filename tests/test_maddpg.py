@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import torch as th
@@ -116,6 +118,17 @@ def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic):
     (expected_gradient,) = th.autograd.grad(expected.sum(), own)
     (gradient,) = th.autograd.grad(q_own.sum(), own)
     th.testing.assert_close(gradient, expected_gradient)
+
+
+def test_zero_gradient_steps_change_nothing_and_warn_nothing():
+    model = MATD3("MlpPolicy", small_env(), **dict(SMALL, learning_starts=100)).learn(100)
+    before, n_updates = [p.detach().clone() for p in model.policy.parameters()], model._n_updates
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.train(gradient_steps=0, batch_size=16)
+    assert model._n_updates == n_updates
+    for parameter, parameter_before in zip(model.policy.parameters(), before):
+        th.testing.assert_close(parameter, parameter_before)
 
 
 def test_target_networks_follow_by_polyak_averaging():

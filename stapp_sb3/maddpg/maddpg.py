@@ -207,7 +207,8 @@ class MADDPG(OffPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if actor_losses:
             self.logger.record("train/actor_loss", np.mean(actor_losses))
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
+        if critic_losses:  # none for gradient_steps=0
+            self.logger.record("train/critic_loss", np.mean(critic_losses))
 
     def predict(  # type: ignore[override]  # a dict of observations gives a dict of actions
         self,
