@@ -6,9 +6,11 @@ Compares, in one process with interleaved repeats (medians reported):
   one shared actor with a UAV-index input, one shared critic trunk with a Q head per UAV;
 - the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
   for MATD3) per UAV, stacked;
+- MATD3 with ``policy_gradient="joint"`` (the actors ascend the sum of the critics at the current joint action);
 - per-agent-loop MADDPG and MATD3 written here: the losses and update of eqs. 3-4 with one actor and one (or two)
   critic modules per agent and a Python loop over agents, the way MADDPG is usually written (Lowe et al.'s model:
-  the same model as "separate networks"); each of our algorithms is compared with the loop of its own update.
+  the same model as "separate networks"), and the MATD3 loop with the joint policy gradient; each of our
+  algorithms is compared with the loop of its own update.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
 vector step, 2 x 128 networks.
@@ -51,7 +53,8 @@ def mlp(in_dim: int, out_dim: int, squash: bool) -> nn.Sequential:
 class PerAgentLoop:
     """Reference: MADDPG (eqs. 3-4) with a module per agent and a loop over agents, on a MADDPG's replay buffer.
     With ``n_critics=2, policy_delay=2, target_policy_noise=0.2`` it is MATD3's maths (twin critics with the
-    minimum in the target, target policy smoothing, delayed actor and target updates)."""
+    minimum in the target, target policy smoothing, delayed actor and target updates); with
+    ``policy_gradient="joint"`` the actors ascend the sum of the critics at the current joint action."""
 
     def __init__(
         self,
@@ -63,10 +66,12 @@ class PerAgentLoop:
         target_noise_clip: float = 0.5,
         gamma: float = 0.95,
         tau: float = 0.01,
+        policy_gradient: str = "replayed",
     ) -> None:
         joint = n_agents * (obs_dim + 2)
         self.n_agents, self.gamma, self.tau = n_agents, gamma, tau
         self.policy_delay, self.noise, self.noise_clip = policy_delay, target_policy_noise, target_noise_clip
+        self.policy_gradient = policy_gradient
         self.actors = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
         self.critics = [[mlp(joint, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
         self.actor_targets = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
@@ -102,7 +107,7 @@ class PerAgentLoop:
             self.critic_optimizers[i].zero_grad()
             critic_loss.backward()
             self.critic_optimizers[i].step()
-            if delayed:
+            if delayed and self.policy_gradient == "replayed":
                 own = actions.clone()
                 own[:, i] = self.actors[i](obs[:, i])
                 actor_input = th.cat([obs.reshape(batch, -1), own.reshape(batch, -1)], 1)
@@ -110,6 +115,15 @@ class PerAgentLoop:
                 self.actor_optimizers[i].zero_grad()
                 actor_loss.backward()
                 self.actor_optimizers[i].step()
+        if delayed and self.policy_gradient == "joint":
+            joint = th.stack([self.actors[j](obs[:, j]) for j in range(self.n_agents)], 1)
+            actor_input = th.cat([obs.reshape(batch, -1), joint.reshape(batch, -1)], 1)
+            actor_loss = -sum(self.critics[i][0](actor_input).mean() for i in range(self.n_agents))
+            for optimizer in self.actor_optimizers:
+                optimizer.zero_grad()
+            actor_loss.backward()
+            for optimizer in self.actor_optimizers:
+                optimizer.step()
         if delayed:
             with th.no_grad():
                 for online, target in self.pairs:
@@ -118,6 +132,7 @@ class PerAgentLoop:
 
 
 SEPARATE = " (separate networks)"
+JOINT = " (joint policy gradient)"
 
 
 def build(name: str, n_uavs: int):
@@ -134,9 +149,11 @@ def build(name: str, n_uavs: int):
         seed=0,
         device="cpu",
     )
-    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name.removesuffix(SEPARATE)]
+    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name.removesuffix(SEPARATE).removesuffix(JOINT)]
     if name.endswith(SEPARATE):
         common.update(share_actor=False, share_critic=False)
+    if name.endswith(JOINT):
+        common.update(policy_gradient="joint")
     model = algorithm("MlpPolicy", env, **common)
     model.learn(env.num_envs * 300)  # fill the buffer, warm up
     model.set_logger(configure(None, [""]))
@@ -173,13 +190,16 @@ def main() -> None:
     print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs its per-agent loop |")
     print("|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
-        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE)
+        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + JOINT)
         models = {name: build(name, n_uavs) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
         loops = {
             "per-agent loop (maddpg)": PerAgentLoop(n_uavs, obs_dim),
             "per-agent loop (matd3)": PerAgentLoop(
                 n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2
+            ),
+            f"per-agent loop (matd3{JOINT})": PerAgentLoop(
+                n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2, policy_gradient="joint"
             ),
         }
         buffer = models["maddpg"].replay_buffer

@@ -95,6 +95,12 @@ class TrainConfig:
     policy_delay: int = option(2, "critic updates per actor update (td3/matd3)")
     target_policy_noise: float = option(0.2, "target policy smoothing noise (td3/matd3)")
     target_noise_clip: float = option(0.5, "clip of the target policy smoothing noise (td3/matd3)")
+    policy_gradient: str = option(
+        "replayed",
+        "what the actors ascend: their own critic with the other UAVs' actions replayed (eq. 4) or from their current"
+        " actors, or the sum of all critics at the current joint action (joint, FACMAC's) (maddpg/matd3)",
+        ("replayed", "current", "joint"),
+    )
     net_arch: list[int] = option([128, 128], "hidden layer sizes of actors and critics")
     share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
     share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
@@ -150,6 +156,8 @@ class TrainConfig:
             raise ValueError(f"critic_learning_rate: expected a number in (0, 1], got {self.critic_learning_rate}")
         if self.critic_learning_rate is not None and self.algo in ("td3", "ddpg"):
             raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
+        if self.policy_gradient != "replayed" and self.algo in ("td3", "ddpg"):
+            raise ValueError(f"policy_gradient: {self.algo} has no centralized critics; only 'replayed' applies")
         for name in ("exploration_noise", "target_policy_noise", "target_noise_clip"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
@@ -207,6 +215,7 @@ RESUMABLE = (
     "policy_delay",
     "target_policy_noise",
     "target_noise_clip",
+    "policy_gradient",
 )
 
 
@@ -236,6 +245,7 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         critic_learning_rate=config.critic_learning_rate,
         share_actor=config.share_actor,
         share_critic=config.share_critic,
+        policy_gradient=config.policy_gradient,
     )
     return {
         "td3": {**common, **smoothing},

@@ -120,6 +120,44 @@ def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic):
     th.testing.assert_close(gradient, expected_gradient)
 
 
+@pytest.mark.parametrize("share", [True, False])
+@pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
+def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_actor(algorithm, share):
+    env = small_env()
+    observations, stored = th.randn(5, 3, env.observation_space.shape[0]), th.rand(5, 3, 2)
+    reached = {}
+    for policy_gradient in ("replayed", "current", "joint"):
+        model = algorithm(
+            "MlpPolicy", env, share_actor=share, share_critic=share, policy_gradient=policy_gradient, **SMALL
+        )
+        policy_actions = model.actor(observations).detach().requires_grad_()
+        model.actor = lambda _, leaf=policy_actions: (
+            leaf
+        )  # the actors' output as a leaf, to see which of it Q_i reaches
+        objective = model.policy_objective(observations, stored)  # (batch, n_agents)
+        # "current" and "joint" are every critic at the current joint action whatever was replayed; "replayed" is
+        # too where the replayed actions are the actors' own (eq. 4 swaps in a_i only)
+        replayed = policy_actions.detach() if policy_gradient == "replayed" else stored
+        th.testing.assert_close(
+            model.policy_objective(observations, replayed), model.critic(observations, policy_actions)[0]
+        )
+        if policy_gradient == "replayed":
+            assert not th.allclose(objective, model.critic(observations, policy_actions)[0])
+        # Which actions does Q_0 reach? Only a_0, but every UAV's with "joint"
+        reached[policy_gradient] = (gradient_norm(objective[:, 0], policy_actions) > 0).tolist()
+    assert reached == {"replayed": [True, False, False], "current": [True, False, False], "joint": [True] * 3}
+
+
+def test_joint_policy_gradient_trains_saves_and_loads(tmp_path):
+    env = small_env()
+    model = MATD3("MlpPolicy", env, policy_gradient="joint", **SMALL).learn(200)
+    assert model._n_updates > 0
+    model.save(tmp_path / "model.zip")
+    assert MATD3.load(tmp_path / "model.zip").policy_gradient == "joint"
+    with pytest.raises(ValueError, match=r"policy_gradient: expected one of \('replayed', 'current', 'joint'\)"):
+        MADDPG("MlpPolicy", env, policy_gradient="team")
+
+
 def test_zero_gradient_steps_change_nothing_and_warn_nothing():
     model = MATD3("MlpPolicy", small_env(), **dict(SMALL, learning_starts=100)).learn(100)
     before, n_updates = [p.detach().clone() for p in model.policy.parameters()], model._n_updates

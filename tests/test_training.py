@@ -214,6 +214,8 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
         ({"net_arch": 64}, "net_arch: expected a list"),
         ({"gamma": 1.5}, r"gamma: expected a number in \(0, 1\]"),
         ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
+        ({"policy_gradient": "joint", "algo": "ddpg"}, "policy_gradient: ddpg has no centralized critics"),
+        ({"policy_gradient": "team"}, "policy_gradient: expected one of"),
         ({"n_uavs": 0}, "n_uavs"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),

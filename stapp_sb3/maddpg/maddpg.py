@@ -21,6 +21,8 @@ from stapp_sb3.maddpg.policies import CentralizedCritic, MADDPGPolicy, MlpPolicy
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
 
+POLICY_GRADIENTS = ("replayed", "current", "joint")
+
 
 class MADDPG(OffPolicyAlgorithm):
     """
@@ -47,6 +49,11 @@ class MADDPG(OffPolicyAlgorithm):
     :param policy_delay: critic updates per actor and target update (MATD3: 2)
     :param target_policy_noise: std of the noise added to target actions (MATD3's smoothing; 0: none)
     :param target_noise_clip: clip of that noise
+    :param policy_gradient: what the actors ascend. "replayed" (eq. 4, Lowe et al.): actor i ascends its critic
+        Q_i at a_i = mu_i(o_i), the other UAVs' actions from the buffer. "current": the same with the other UAVs'
+        actions from their current actors, a_j = mu_j(o_j). "joint" (FACMAC's centralised policy gradient, Peng et
+        al. 2021): every actor ascends sum_i Q_i at the current joint action, so a UAV's actor also learns how its
+        action changes the other UAVs' returns
     :param n_agents: agents per sub-env (None: read ``n_uavs`` from the env)
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard folder (None: none)
@@ -84,6 +91,7 @@ class MADDPG(OffPolicyAlgorithm):
         policy_delay: int = 1,
         target_policy_noise: float = 0.0,
         target_noise_clip: float = 0.0,
+        policy_gradient: str = "replayed",
         n_agents: int | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -123,6 +131,8 @@ class MADDPG(OffPolicyAlgorithm):
         for name, value in (("n_critics", n_critics), ("policy_delay", policy_delay)):
             if value < 1:
                 raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+        if policy_gradient not in POLICY_GRADIENTS:
+            raise ValueError(f"policy_gradient: expected one of {POLICY_GRADIENTS}, got {policy_gradient!r}")
         self.n_agents = n_agents or 1
         self.critic_learning_rate = critic_learning_rate
         self.share_actor = share_actor
@@ -131,6 +141,7 @@ class MADDPG(OffPolicyAlgorithm):
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
+        self.policy_gradient = policy_gradient
         if _init_setup_model:
             self._setup_model()
 
@@ -191,10 +202,7 @@ class MADDPG(OffPolicyAlgorithm):
             self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
-                # Eq. 4: critic i is evaluated at a_i = mu_i(o_i), the other agents' actions from the buffer.
-                policy_actions = self.actor(replay.observations)  # (B, N, act)
-                q_own = self.critic.q_with_own_actions(replay.observations, replay.actions, policy_actions)  # (B, N)
-                actor_loss = -q_own.mean(dim=0).sum()
+                actor_loss = -self.policy_objective(replay.observations, replay.actions).mean(dim=0).sum()
                 actor_losses.append(actor_loss.item())
                 for parameter in self._actor_parameters:
                     parameter.grad = None
@@ -209,6 +217,17 @@ class MADDPG(OffPolicyAlgorithm):
             self.logger.record("train/actor_loss", np.mean(actor_losses))
         if critic_losses:  # none for gradient_steps=0
             self.logger.record("train/critic_loss", np.mean(critic_losses))
+
+    def policy_objective(self, observations: th.Tensor, stored_actions: th.Tensor) -> th.Tensor:
+        """The first critic's Q_i that the actors ascend, (B, N), from observations (B, N, obs) and the buffer's
+        actions (B, N, act). "replayed", eq. 4: Q_i(x, a_1, .., mu_i(o_i), .., a_N), only Q_i reaching actor i;
+        "current": the same at a_j = mu_j(o_j) (no gradient through j != i); "joint": Q_i(x, mu_1(o_1), ..,
+        mu_N(o_N)), every Q_i reaching every actor."""
+        policy_actions = self.actor(observations)  # (B, N, act)
+        if self.policy_gradient == "joint":
+            return self.critic(observations, policy_actions, first_critic_only=True)[0]
+        others = stored_actions if self.policy_gradient == "replayed" else policy_actions.detach()
+        return self.critic.q_with_own_actions(observations, others, policy_actions)
 
     def predict(  # type: ignore[override]  # a dict of observations gives a dict of actions
         self,
@@ -295,6 +314,7 @@ class MATD3(MADDPG):
         policy_delay: int = 2,
         target_policy_noise: float = 0.2,
         target_noise_clip: float = 0.5,
+        policy_gradient: str = "replayed",
         n_agents: int | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -323,6 +343,7 @@ class MATD3(MADDPG):
             policy_delay,
             target_policy_noise,
             target_noise_clip,
+            policy_gradient,
             n_agents,
             stats_window_size,
             tensorboard_log,

@@ -170,13 +170,16 @@ class CentralizedCritic(nn.Module):
         members, out_dim = (n_critics, n_agents) if shared else (n_critics * n_agents, 1)
         self.net = StackedMLP(members, in_dim, net_arch, out_dim, activation_fn, False)
 
-    def forward(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    def forward(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
+        """(n_critics, batch, N), or (1, batch, N) with ``first_critic_only`` (the critic an actor ascends)."""
         batch, n = observations.shape[0], self.n_agents
+        n_used = 1 if first_critic_only else self.n_critics
+        members = slice(0, 1 if self.shared else n) if first_critic_only else slice(None)  # critic-major order
         inputs = th.cat([observations.reshape(batch, -1), actions.reshape(batch, -1)], dim=-1)  # (batch, in)
-        q_values = self.net(inputs.expand(self.net.layers[0][0].shape[0], -1, -1))
+        q_values = self.net(inputs.expand(n_used * (1 if self.shared else n), -1, -1), members)
         if self.shared:
-            return q_values  # heads are agents: (n_critics, batch, N)
-        return q_values.reshape(self.n_critics, n, batch).transpose(1, 2)  # (n_critics * N, batch, 1) -> (c, batch, N)
+            return q_values  # heads are agents: (n_used, batch, N)
+        return q_values.reshape(n_used, n, batch).transpose(1, 2)  # (n_used * N, batch, 1) -> (n_used, batch, N)
 
     def q_with_own_actions(
         self, observations: th.Tensor, stored_actions: th.Tensor, own_actions: th.Tensor
