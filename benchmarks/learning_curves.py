@@ -2,7 +2,9 @@
 
 Reads each run folder's ``evaluations.json`` (written by ``stapp train``; GLOB matches run folders), puts every
 group's runs on a common wall-time grid (each run's last value carried forward), prints a table and writes a PNG.
-With ``--early S`` it also prints each group's mean evaluation over the first S seconds (how a group starts).
+With ``--early S`` it also prints each group's mean evaluation over the first S seconds (how a group starts), and
+with ``--at-timesteps T`` each group's latest evaluation at or before T timesteps (the same experience for all,
+whatever each algorithm's speed).
 With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N fresh random layouts (seed
 ``--final-seed``, the run's own env config), as ``stapp evaluate`` does: rare events such as collisions need more
 episodes than the evaluations during training have.
@@ -47,6 +49,7 @@ def evaluations(run_dir: Path) -> list[dict]:
         history.append(
             {
                 "wall_seconds": float(timed[0]["time/time_elapsed"]),
+                "timesteps": int(float(timed[0]["time/total_timesteps"])),
                 **{key: float(row[f"eval/{key}"]) for key in ("tcr", "cpbaa", "cpbat")},
             }
         )
@@ -93,6 +96,20 @@ def early_row(label: str, runs: list[list[dict]], seconds: float) -> str:
     return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
 
 
+def at_timesteps_row(label: str, runs: list[list[dict]], timesteps: int) -> str:
+    """Each run's latest evaluation at or before ``timesteps``: TCR per run, then mean ± std of TCR and CPBAA."""
+    latest = [[entry for entry in run if entry["timesteps"] <= timesteps][-1:] for run in runs]
+    if any(not entries for entries in latest):
+        raise SystemExit(f"{label}: a run has no evaluation within {timesteps} timesteps")
+    entries = [entries[0] for entries in latest]
+    cells = [
+        " / ".join(f"{entry['tcr']:.2f}" for entry in entries),
+        mean_std([entry["tcr"] for entry in entries]),
+        mean_std([entry["cpbaa"] for entry in entries], percent=True),
+    ]
+    return f"| {label} | {len(runs)} | " + " | ".join(cells) + " |"
+
+
 def mean_std(values: list[float], percent: bool = False) -> str:
     """``values`` (one per run) as mean ± std, in percent for collision rates."""
     array = np.array(values, dtype=float) * (100 if percent else 1)
@@ -112,7 +129,11 @@ def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
     if not model.exists():
         raise SystemExit(f"{run_dir}: no final_model.zip (is the run still training?)")
     policy = load_policy(f"{config.algo}:{model}", raw_env(**config.env_kwargs))
-    return evaluate_random(policy, episodes, seed, config.env_kwargs).summary
+    summary = dict(evaluate_random(policy, episodes, seed, config.env_kwargs).summary)
+    # CPBAA's denominator is UAV-steps, so a policy that completes sooner collides at a higher rate for as many
+    # collisions: count them per episode as well (pair-steps; CPBAA x steps x UAVs)
+    summary["collisions_per_episode"] = summary["cpbaa"] * summary["mean_steps"] * config.n_uavs
+    return summary
 
 
 def final_row(label: str, summaries: list[dict]) -> str:
@@ -125,6 +146,7 @@ def final_row(label: str, summaries: list[dict]) -> str:
         cell("tcr"),
         cell("cpbaa", percent=True),
         cell("cpbat", percent=True),
+        cell("collisions_per_episode"),
         cell("distance_ratio"),
     ]
     return f"| {label} | {len(summaries)} | " + " | ".join(cells) + " |"
@@ -137,10 +159,15 @@ def main() -> None:
     parser.add_argument("--window", type=float, default=300.0, help="seconds of the late-training average")
     parser.add_argument("--threshold", type=float, default=0.95, help="TCR whose first wall time is reported")
     parser.add_argument("--early", type=float, default=0.0, help="also average the first S seconds (0: no)")
+    parser.add_argument("--at-timesteps", type=int, default=0, help="also compare at T timesteps (0: no)")
     parser.add_argument("--final-episodes", type=int, default=0, help="fly each final model on N layouts (0: no)")
     parser.add_argument("--final-seed", type=int, default=11, help="seed of those layouts")
     args = parser.parse_args()
-    for flag, value in (("--early", args.early), ("--final-episodes", args.final_episodes)):
+    for flag, value in (
+        ("--early", args.early),
+        ("--at-timesteps", args.at_timesteps),
+        ("--final-episodes", args.final_episodes),
+    ):
         if value < 0:
             parser.error(f"{flag}: expected a number >= 0, got {value}")
     folders = {label: run_folders(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
@@ -184,10 +211,18 @@ def main() -> None:
         )
         for label, runs in groups.items():
             print(early_row(label, runs, args.early))
+    if args.at_timesteps:
+        print(
+            f"\nLatest evaluation at or before {args.at_timesteps} timesteps, mean ± std over runs:\n"
+            "| group | runs | TCR (each run) | TCR | CPBAA |\n|---|---|---|---|---|"
+        )
+        for label, runs in groups.items():
+            print(at_timesteps_row(label, runs, args.at_timesteps))
     if args.final_episodes:
         print(
             f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}), mean ± std over runs:\n"
-            "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | distance ratio |\n|---|---|---|---|---|---|---|"
+            "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | UAV-UAV collisions an episode | distance ratio |\n"
+            "|---|---|---|---|---|---|---|---|"
         )
         for label, runs in folders.items():
             summaries = [final_model_summary(folder, args.final_episodes, args.final_seed) for folder in runs]
