@@ -20,6 +20,7 @@ import csv
 import glob
 import json
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -205,28 +206,34 @@ def main() -> None:
         print(summary_row(label, runs, args.window, args.threshold))
     print(f"wrote {args.out}")
     if args.early:
-        print(
+        print_table(
             f"\nMean over the evaluations of the first {args.early:.0f} s, mean ± std over runs:\n"
-            "| group | runs | TCR | CPBAA | CPBAT |\n|---|---|---|---|---|"
+            "| group | runs | TCR | CPBAA | CPBAT |\n|---|---|---|---|---|",
+            (early_row(label, runs, args.early) for label, runs in groups.items()),
         )
-        for label, runs in groups.items():
-            print(early_row(label, runs, args.early))
     if args.at_timesteps:
-        print(
+        print_table(
             f"\nLatest evaluation at or before {args.at_timesteps} timesteps, mean ± std over runs:\n"
-            "| group | runs | TCR (each run) | TCR | CPBAA |\n|---|---|---|---|---|"
+            "| group | runs | TCR (each run) | TCR | CPBAA |\n|---|---|---|---|---|",
+            (at_timesteps_row(label, runs, args.at_timesteps) for label, runs in groups.items()),
         )
-        for label, runs in groups.items():
-            print(at_timesteps_row(label, runs, args.at_timesteps))
     if args.final_episodes:
-        print(
+        print_table(
             f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}), mean ± std over runs:\n"
             "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | UAV-UAV collisions an episode | distance ratio |\n"
-            "|---|---|---|---|---|---|---|---|"
+            "|---|---|---|---|---|---|---|---|",
+            (
+                final_row(label, [final_model_summary(run, args.final_episodes, args.final_seed) for run in runs])
+                for label, runs in folders.items()
+            ),
         )
-        for label, runs in folders.items():
-            summaries = [final_model_summary(folder, args.final_episodes, args.final_seed) for folder in runs]
-            print(final_row(label, summaries), flush=True)
+
+
+def print_table(heading: str, rows: Iterable[str]) -> None:
+    """A markdown table: its heading, then each row as soon as it is computed."""
+    print(heading)
+    for row in rows:
+        print(row, flush=True)
 
 
 if __name__ == "__main__":
