@@ -33,6 +33,7 @@ from stapp_sb3.config import config_from_dict, config_table, load_yaml, option, 
 from stapp_sb3.envs.encoding import ENCODINGS
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios, write_json_atomic
+from stapp_sb3.maddpg.maddpg import POLICY_GRADIENTS
 from stapp_sb3.vec import make_vec_env
 from stapp_sb3.version import __version__
 
@@ -99,7 +100,7 @@ class TrainConfig:
         "replayed",
         "what the actors ascend: their own critic with the other UAVs' actions replayed (eq. 4) or from their current"
         " actors, or the sum of all critics at the current joint action (joint, FACMAC's) (maddpg/matd3)",
-        ("replayed", "current", "joint"),
+        POLICY_GRADIENTS,
     )
     net_arch: list[int] = option([128, 128], "hidden layer sizes of actors and critics")
     share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
