@@ -131,9 +131,8 @@ def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_ac
             "MlpPolicy", env, share_actor=share, share_critic=share, policy_gradient=policy_gradient, **SMALL
         )
         policy_actions = model.actor(observations).detach().requires_grad_()
-        model.actor = lambda _, leaf=policy_actions: (
-            leaf
-        )  # the actors' output as a leaf, to see which of it Q_i reaches
+        # The actors' output as a leaf, to see which of it Q_i reaches
+        model.actor = lambda _, leaf=policy_actions: leaf
         objective = model.policy_objective(observations, stored)  # (batch, n_agents)
         # "current" and "joint" are every critic at the current joint action whatever was replayed; "replayed" is
         # too where the replayed actions are the actors' own (eq. 4 swaps in a_i only)
