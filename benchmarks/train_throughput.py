@@ -3,14 +3,15 @@
 Compares, in one process with interleaved repeats (medians reported):
 - SB3's TD3 with parameter sharing (each VecEnv row is one agent's transition), the reference of issue 3;
 - our MATD3 and MADDPG (joint transitions, centralized critics, networks batched over agents), on their defaults:
-  one shared actor with a UAV-index input, one shared critic trunk with a Q head per UAV;
+  one shared actor with a UAV-index input, one shared critic trunk with a Q head per UAV; MATD3's actors ascend the
+  sum of the critics at the current joint action (``policy_gradient="joint"``), MADDPG's eq. 4;
 - the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
   for MATD3) per UAV, stacked;
-- MATD3 with ``policy_gradient="joint"`` (the actors ascend the sum of the critics at the current joint action);
+- MATD3 with eq. 4's policy gradient (``policy_gradient="replayed"``);
 - per-agent-loop MADDPG and MATD3 written here: the losses and update of eqs. 3-4 with one actor and one (or two)
   critic modules per agent and a Python loop over agents, the way MADDPG is usually written (Lowe et al.'s model:
-  the same model as "separate networks"), and the MATD3 loop with the joint policy gradient; each of our
-  algorithms is compared with the loop of its own update.
+  the same model as "separate networks"): MADDPG's and MATD3's (eq. 4), and MATD3's with the joint policy
+  gradient; each of our algorithms is compared with the loop of its own update.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
 vector step, 2 x 128 networks.
@@ -132,7 +133,7 @@ class PerAgentLoop:
 
 
 SEPARATE = " (separate networks)"
-JOINT = " (joint policy gradient)"
+EQ4 = " (eq. 4)"
 
 
 def build(name: str, n_uavs: int):
@@ -149,11 +150,11 @@ def build(name: str, n_uavs: int):
         seed=0,
         device="cpu",
     )
-    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name.removesuffix(SEPARATE).removesuffix(JOINT)]
+    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name.removesuffix(SEPARATE).removesuffix(EQ4)]
     if name.endswith(SEPARATE):
         common.update(share_actor=False, share_critic=False)
-    if name.endswith(JOINT):
-        common.update(policy_gradient="joint")
+    if name.endswith(EQ4):
+        common.update(policy_gradient="replayed")
     model = algorithm("MlpPolicy", env, **common)
     model.learn(env.num_envs * 300)  # fill the buffer, warm up
     model.set_logger(configure(None, [""]))
@@ -190,16 +191,16 @@ def main() -> None:
     print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs its per-agent loop |")
     print("|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
-        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + JOINT)
+        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + EQ4)
         models = {name: build(name, n_uavs) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
         loops = {
             "per-agent loop (maddpg)": PerAgentLoop(n_uavs, obs_dim),
             "per-agent loop (matd3)": PerAgentLoop(
-                n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2
-            ),
-            f"per-agent loop (matd3{JOINT})": PerAgentLoop(
                 n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2, policy_gradient="joint"
+            ),
+            f"per-agent loop (matd3{EQ4})": PerAgentLoop(
+                n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2
             ),
         }
         buffer = models["maddpg"].replay_buffer

@@ -96,10 +96,11 @@ class TrainConfig:
     policy_delay: int = option(2, "critic updates per actor update (td3/matd3)")
     target_policy_noise: float = option(0.2, "target policy smoothing noise (td3/matd3)")
     target_noise_clip: float = option(0.5, "clip of the target policy smoothing noise (td3/matd3)")
-    policy_gradient: str = option(
-        "replayed",
+    policy_gradient: str | None = option(
+        None,
         "what the actors ascend: their own critic with the other UAVs' actions replayed (eq. 4) or from their current"
-        " actors, or the sum of all critics at the current joint action (joint, FACMAC's) (maddpg/matd3)",
+        " actors, or the sum of all critics at the current joint action (joint, FACMAC's) (maddpg/matd3; None: the"
+        " algorithm's own, joint for matd3 and replayed for maddpg)",
         POLICY_GRADIENTS,
     )
     net_arch: list[int] = option([128, 128], "hidden layer sizes of actors and critics")
@@ -157,7 +158,7 @@ class TrainConfig:
             raise ValueError(f"critic_learning_rate: expected a number in (0, 1], got {self.critic_learning_rate}")
         if self.critic_learning_rate is not None and self.algo in ("td3", "ddpg"):
             raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
-        if self.policy_gradient != "replayed" and self.algo in ("td3", "ddpg"):
+        if self.policy_gradient not in (None, "replayed") and self.algo in ("td3", "ddpg"):
             raise ValueError(f"policy_gradient: {self.algo} has no centralized critics; only 'replayed' applies")
         for name in ("exploration_noise", "target_policy_noise", "target_noise_clip"):
             if getattr(self, name) < 0:
@@ -246,8 +247,9 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         critic_learning_rate=config.critic_learning_rate,
         share_actor=config.share_actor,
         share_critic=config.share_critic,
-        policy_gradient=config.policy_gradient,
     )
+    if config.policy_gradient is not None:  # None: the algorithm's own default (a resumed run keeps its own)
+        multi_agent.update(policy_gradient=config.policy_gradient)
     return {
         "td3": {**common, **smoothing},
         "ddpg": common,
@@ -507,7 +509,9 @@ def train(
                 f"observation_encoding: {checkpoint} was trained on {trained_on!r}, not {config.observation_encoding!r}"
             )
         overrides = {key: value for key, value in algorithm_keywords(config).items() if key in RESUMABLE}
-        model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device, custom_objects=overrides)
+        # As keyword arguments, not custom_objects: SB3 applies those only to keys the zip has, and a checkpoint of
+        # an older version may lack one (policy_gradient before 0.2.2)
+        model = algorithm_class(config.algo).load(checkpoint, env=env, device=config.device, **overrides)
         model.safety_filter = config.shield  # type: ignore[attr-defined]  # a resumed run may go on behind the filter
         model.arrival_radius = config.arrival_radius  # type: ignore[attr-defined]
         buffer = run_dir / "checkpoints" / "replay_buffer.pkl"

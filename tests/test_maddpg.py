@@ -147,12 +147,14 @@ def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_ac
     assert reached == {"replayed": [True, False, False], "current": [True, False, False], "joint": [True] * 3}
 
 
-def test_joint_policy_gradient_trains_saves_and_loads(tmp_path):
+def test_policy_gradient_defaults_train_and_a_saved_choice_loads(tmp_path):
     env = small_env()
-    model = MATD3("MlpPolicy", env, policy_gradient="joint", **SMALL).learn(200)
-    assert model._n_updates > 0
-    model.save(tmp_path / "model.zip")
-    assert MATD3.load(tmp_path / "model.zip").policy_gradient == "joint"
+    assert MADDPG("MlpPolicy", env, **SMALL).policy_gradient == "replayed"  # eq. 4, the paper's
+    model = MATD3("MlpPolicy", env, **SMALL).learn(200)
+    assert model.policy_gradient == "joint" and model._n_updates > 0
+    # A choice other than the class's default survives save/load (load builds the model with the defaults first)
+    MATD3("MlpPolicy", env, policy_gradient="replayed", **SMALL).save(tmp_path / "model.zip")
+    assert MATD3.load(tmp_path / "model.zip").policy_gradient == "replayed"
     with pytest.raises(ValueError, match=r"policy_gradient: expected one of \('replayed', 'current', 'joint'\)"):
         MADDPG("MlpPolicy", env, policy_gradient="team")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -130,19 +131,37 @@ def test_resume_continues_the_step_counter(tmp_path):
 
 def test_resume_applies_overridden_hyperparameters(tmp_path):
     first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
+    assert first.model.policy_gradient == "joint"  # the config's None: MATD3's own default
     overrides = ["--learning-rate", "0.0002", "--critic-learning-rate", "0.0005", "--exploration-noise", "0.05"]
+    changed = {"learning_rate": 2e-4, "critic_learning_rate": 5e-4, "exploration_noise": 0.05}
     resumed = train(
         load_train_config(
-            first.run_dir / "config.yaml",
-            {"total_timesteps": 600, "learning_rate": 2e-4, "critic_learning_rate": 5e-4, "exploration_noise": 0.05},
+            first.run_dir / "config.yaml", {"total_timesteps": 600, **changed, "policy_gradient": "replayed"}
         ),
         first.run_dir,
         resume=True,
     ).model
+    assert resumed.policy_gradient == "replayed"
     assert resumed.actor.optimizer.param_groups[0]["lr"] == pytest.approx(2e-4)
     assert resumed.critic.optimizer.param_groups[0]["lr"] == pytest.approx(5e-4)
     assert resumed.action_noise._noises[0]._sigma == pytest.approx([0.05, 0.05])  # SB3 vectorizes it over rows
     assert main(["train", "--resume", str(first.run_dir), "--total-timesteps", "900", *overrides]) == 0
+
+
+def test_resume_applies_an_override_the_checkpoint_has_no_key_for(tmp_path):
+    """A checkpoint of an older version lacks the newer keys (policy_gradient before 0.2.2); overrides still apply."""
+    first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
+    checkpoint = latest_checkpoint(first.run_dir)
+    with zipfile.ZipFile(checkpoint) as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(entries["data"])
+    del data["policy_gradient"]
+    entries["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(checkpoint, "w") as archive:
+        for name, content in entries.items():
+            archive.writestr(name, content)
+    config = load_train_config(first.run_dir / "config.yaml", {"total_timesteps": 600, "policy_gradient": "current"})
+    assert train(config, first.run_dir, resume=True).model.policy_gradient == "current"
 
 
 def test_resume_refuses_another_observation_encoding(tmp_path):

@@ -292,7 +292,8 @@ class RowsNormalActionNoise(VectorizedActionNoise):
 
 class MATD3(MADDPG):
     """MADDPG configured as TD3 is over DDPG: twin critics (minimum in the target), target policy smoothing and
-    delayed actor updates. Arguments as :class:`MADDPG`, with the TD3 defaults."""
+    delayed actor updates. Arguments as :class:`MADDPG`, with the TD3 defaults, and by default the joint policy
+    gradient (``policy_gradient="joint"``; ``"replayed"`` is eq. 4, MADDPG's default)."""
 
     def __init__(
         self,
@@ -314,7 +315,7 @@ class MATD3(MADDPG):
         policy_delay: int = 2,
         target_policy_noise: float = 0.2,
         target_noise_clip: float = 0.5,
-        policy_gradient: str = "replayed",
+        policy_gradient: str = "joint",
         n_agents: int | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
