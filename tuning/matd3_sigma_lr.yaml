@@ -17,6 +17,7 @@ heartbeat_interval: 60
 grace_period: 180
 train:
   n_uavs: 3
+  policy_gradient: replayed   # eq. 4, MATD3's default when the study ran (joint since 0.2.2)
   n_envs: 8
   learning_starts: 2400
   eval_episodes: 50
