@@ -7,7 +7,9 @@ with ``--at-timesteps T`` each group's latest evaluation at or before T timestep
 whatever each algorithm's speed).
 With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N fresh random layouts (seed
 ``--final-seed``, the run's own env config), as ``stapp evaluate`` does: rare events such as collisions need more
-episodes than the evaluations during training have.
+episodes than the evaluations during training have. With ``--late-checkpoints K`` (and ``--final-episodes N``) it
+flies each run's K latest checkpoints the same way (the last of them is the end-of-run model) and averages them per
+run: one snapshot of a policy that still changes from evaluation to evaluation is a noisy measure of a rare event.
 
     python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
         --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png --final-episodes 3000
@@ -120,15 +122,32 @@ def mean_std(values: list[float], percent: bool = False) -> str:
 
 def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
     """The run's final model on ``episodes`` random layouts of its own env config."""
+    model = run_dir / "final_model.zip"
+    if not model.exists():
+        raise SystemExit(f"{run_dir}: no final_model.zip (is the run still training?)")
+    return model_summary(run_dir, model, episodes, seed)
+
+
+def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int) -> dict:
+    """The mean of ``model_summary`` over the run's ``count`` latest checkpoints (``checkpoints/model_T_steps.zip``)."""
+    checkpoints = sorted(
+        (run_dir / "checkpoints").glob("model_*_steps.zip"), key=lambda path: int(path.stem.split("_")[1])
+    )[-count:]
+    if len(checkpoints) < count:
+        raise SystemExit(f"{run_dir}: --late-checkpoints {count}, but it has {len(checkpoints)} checkpoints")
+    summaries = [model_summary(run_dir, path, episodes, seed) for path in checkpoints]
+    keys = ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio")
+    return {key: None if None in (values := [s[key] for s in summaries]) else float(np.mean(values)) for key in keys}
+
+
+def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
+    """The run's ``model`` on ``episodes`` random layouts of the run's env config."""
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.evaluation import evaluate_random
     from stapp_sb3.policy import load_policy
     from stapp_sb3.training import load_train_config
 
     config = load_train_config(run_dir / "config.yaml")
-    model = run_dir / "final_model.zip"
-    if not model.exists():
-        raise SystemExit(f"{run_dir}: no final_model.zip (is the run still training?)")
     policy = load_policy(f"{config.algo}:{model}", raw_env(**config.env_kwargs))
     summary = dict(evaluate_random(policy, episodes, seed, config.env_kwargs).summary)
     # CPBAA's denominator is UAV-steps, so a policy that completes sooner collides at a higher rate for as many
@@ -163,14 +182,20 @@ def main() -> None:
     parser.add_argument("--at-timesteps", type=int, default=0, help="also compare at T timesteps (0: no)")
     parser.add_argument("--final-episodes", type=int, default=0, help="fly each final model on N layouts (0: no)")
     parser.add_argument("--final-seed", type=int, default=11, help="seed of those layouts")
+    parser.add_argument(
+        "--late-checkpoints", type=int, default=0, help="also fly each run's K latest checkpoints (0: no)"
+    )
     args = parser.parse_args()
     for flag, value in (
         ("--early", args.early),
         ("--at-timesteps", args.at_timesteps),
         ("--final-episodes", args.final_episodes),
+        ("--late-checkpoints", args.late_checkpoints),
     ):
         if value < 0:
             parser.error(f"{flag}: expected a number >= 0, got {value}")
+    if args.late_checkpoints and not args.final_episodes:
+        parser.error("--late-checkpoints: needs --final-episodes N, the layouts to fly them on")
     folders = {label: run_folders(pattern) for label, pattern in (group.split("=", 1) for group in args.group)}
     groups = {label: [evaluations(folder) for folder in runs] for label, runs in folders.items()}
 
@@ -224,6 +249,23 @@ def main() -> None:
             "|---|---|---|---|---|---|---|---|",
             (
                 final_row(label, [final_model_summary(run, args.final_episodes, args.final_seed) for run in runs])
+                for label, runs in folders.items()
+            ),
+        )
+    if args.late_checkpoints:
+        print_table(
+            f"\nThe {args.late_checkpoints} latest checkpoints of each run on the same layouts, averaged per run,"
+            " mean ± std over runs:\n"
+            "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | UAV-UAV collisions an episode | distance ratio |\n"
+            "|---|---|---|---|---|---|---|---|",
+            (
+                final_row(
+                    label,
+                    [
+                        late_checkpoints_summary(run, args.late_checkpoints, args.final_episodes, args.final_seed)
+                        for run in runs
+                    ],
+                )
                 for label, runs in folders.items()
             ),
         )

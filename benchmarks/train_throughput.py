@@ -14,7 +14,10 @@ Compares, in one process with interleaved repeats (medians reported):
   gradient; each of our algorithms is compared with the loop of its own update.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
-vector step, 2 x 128 networks.
+vector step, 2 x 128 networks. Each row also gives the arithmetic of one update (matmul MFLOP, forward and backward,
+counted by ``torch.utils.flop_counter`` over two updates, so that a delayed actor step counts half): an update
+cannot run faster than its matmuls, so the loop's arithmetic over ours bounds the updates/s ratio where matmuls
+dominate the time, and only the loop's per-module overhead takes the ratio above it.
 
     python benchmarks/train_throughput.py            # N = 3 and 5
     python benchmarks/train_throughput.py --quick    # fewer steps, for a smoke run
@@ -33,6 +36,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from torch import nn
 from torch.nn import functional as F
+from torch.utils.flop_counter import FlopCounterMode
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env
 from stapp_sb3.maddpg.policies import FUSED_ADAM
@@ -174,6 +178,15 @@ def time_updates(update, n_updates: int) -> float:
     return n_updates / (time.perf_counter() - started)
 
 
+def matmul_mflop(update) -> float:
+    """Matmul MFLOP of one update, the mean of two (MATD3 steps its actors every second update)."""
+    counter = FlopCounterMode(display=False)
+    with counter:
+        update()
+        update()
+    return counter.get_total_flops() / 2 / 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n-uavs", type=int, nargs="+", default=[3, 5])
@@ -188,8 +201,11 @@ def main() -> None:
         f" {args.repeats} interleaved repeats, medians"
     )
     floors: list[str] = []
-    print("| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs its per-agent loop |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| N | algorithm | env-steps/s | updates/s | env-steps/s vs TD3 | updates/s vs its per-agent loop"
+        " | matmul MFLOP an update | its loop's MFLOP over its own |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
         names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + EQ4)
         models = {name: build(name, n_uavs) for name in names}
@@ -207,6 +223,7 @@ def main() -> None:
         updates = {name: (lambda m=model: m.train(1, BATCH)) for name, model in models.items()}
         for name, loop in loops.items():
             updates[name] = lambda loop=loop, buffer=buffer: loop.update(buffer.sample(BATCH))
+        mflop = {name: matmul_mflop(update) for name, update in updates.items()}
         env_rates: dict[str, list[float]] = {name: [] for name in models}
         update_rates: dict[str, list[float]] = {name: [] for name in updates}
         for _ in range(args.repeats):
@@ -221,7 +238,11 @@ def main() -> None:
             ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
             reference = f"per-agent loop ({name.removesuffix(SEPARATE)})"
             loop_ratio = f"{update_rate[name] / update_rate[reference]:.1f}x" if reference in update_rate else "-"
-            print(f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio} |")
+            arithmetic = f"{mflop[reference] / mflop[name]:.2f}x" if reference in mflop else "-"
+            print(
+                f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio}"
+                f" | {mflop[name]:.0f} | {arithmetic} |"
+            )
         # The same update on 4 joint transitions: what is left does not scale with the batch (Python, autograd,
         # dispatch, and Adam over all parameters)
         floor = statistics.median(time_updates(lambda m=models["matd3"]: m.train(1, 4), n_updates) for _ in range(3))

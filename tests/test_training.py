@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import zipfile
@@ -288,28 +289,46 @@ def test_matd3_trains_to_quality_in_20_minutes(shared_dir, tmp_path):
     assert all(entry["tcr"] >= 0.9 for entry in history if entry["wall_seconds"] >= 900)
 
 
-def test_learning_curves_flies_each_final_model(tmp_path):
-    """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations, and
-    --final-episodes flies each run's final model on fresh layouts of its own env."""
-    results = {algo: train(tiny_config(tmp_path / algo, algo=algo)) for algo in ("td3", "matd3")}
+def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
+    """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations,
+    --final-episodes flies each run's final model on fresh layouts of its own env, and --late-checkpoints K
+    averages its K latest checkpoints flown the same way."""
+    results = {algo: train(tiny_config(tmp_path / algo, algo=algo, checkpoint_freq=300)) for algo in ("td3", "matd3")}
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_curves.py"
     groups = [argument for algo in results for argument in ("--group", f"{algo.upper()}={tmp_path / algo}/*")]
     command = [sys.executable, str(script), *groups, "--out", str(tmp_path / "curves.png")]
-    options = ["--early", "3600", "--final-episodes", "5", "--final-seed", "3"]
+    options = ["--early", "3600", "--final-episodes", "5", "--final-seed", "3", "--late-checkpoints", "2"]
     printed = subprocess.run([*command, *options], capture_output=True, text=True)
     assert printed.returncode == 0, printed.stderr
     assert (tmp_path / "curves.png").is_file()
-    early_table, final_table = (
-        part.splitlines() for part in printed.stdout.split("first 3600 s")[1].split("Final models on 5 random layouts")
+    early_table, final_table, late_table = (
+        part.splitlines()
+        for part in re.split(
+            "Final models on 5 random layouts|2 latest checkpoints", printed.stdout.split("first 3600 s")[1]
+        )
     )
+    env = mutapp_v0.raw_env(max_steps=10)
+
+    def fly(algo: str, model: Path) -> dict:
+        return evaluate_random(load_policy(f"{algo}:{model}", env), 5, 3, env.config).summary
+
     for algo, result in results.items():
         early_tcr = np.mean([entry["tcr"] for entry in result.eval_history])  # all within the first hour
         assert any(line.startswith(f"| {algo.upper()} | 1 | {early_tcr:.3f} ± 0.000 |") for line in early_table)
-        env = mutapp_v0.raw_env(max_steps=10)
-        model = result.run_dir / "final_model.zip"
-        expected = evaluate_random(load_policy(f"{algo}:{model}", env), 5, 3, env.config)
-        tcr, cpbaa = expected.summary["tcr"], 100 * expected.summary["cpbaa"]
-        row = f"| {algo.upper()} | 1 | {tcr:.3f} | {tcr:.3f} ± 0.000 | {cpbaa:.3f}%"
+        final = fly(algo, result.run_dir / "final_model.zip")
+        row = f"| {algo.upper()} | 1 | {final['tcr']:.3f} | {final['tcr']:.3f} ± 0.000 | {100 * final['cpbaa']:.3f}%"
         assert any(line.startswith(row) for line in final_table), (row, final_table)
+        checkpoints = list((result.run_dir / "checkpoints").glob("model_*_steps.zip"))
+        assert len(checkpoints) == 2  # one at 300 timesteps, one at the end
+        late = [fly(algo, path) for path in checkpoints]
+        tcr, cpbaa = np.mean([s["tcr"] for s in late]), 100 * np.mean([s["cpbaa"] for s in late])
+        row = f"| {algo.upper()} | 1 | {tcr:.3f} | {tcr:.3f} ± 0.000 | {cpbaa:.3f}%"
+        assert any(line.startswith(row) for line in late_table), (row, late_table)
     refused = subprocess.run([*command, "--final-episodes", "-1"], capture_output=True, text=True)
     assert refused.returncode == 2 and "--final-episodes" in refused.stderr
+    refused = subprocess.run([*command, "--late-checkpoints", "2"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "--late-checkpoints: needs --final-episodes" in refused.stderr
+    too_many = subprocess.run(
+        [*command, "--final-episodes", "2", "--late-checkpoints", "3"], capture_output=True, text=True
+    )
+    assert too_many.returncode != 0 and "--late-checkpoints 3, but it has 2 checkpoints" in too_many.stderr
