@@ -136,8 +136,11 @@ def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int
     if len(checkpoints) < count:
         raise SystemExit(f"{run_dir}: --late-checkpoints {count}, but it has {len(checkpoints)} checkpoints")
     summaries = [model_summary(run_dir, path, episodes, seed) for path in checkpoints]
-    keys = ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio")
-    return {key: None if None in (values := [s[key] for s in summaries]) else float(np.mean(values)) for key in keys}
+    means = {}
+    for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio"):
+        values = [summary[key] for summary in summaries]
+        means[key] = None if None in values else float(np.mean(values))  # no distance optimum where targets move
+    return means
 
 
 def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
