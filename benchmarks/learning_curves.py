@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import glob
 import json
 import warnings
@@ -130,12 +131,20 @@ def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
 
 def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int) -> dict:
     """The mean of ``model_summary`` over the run's ``count`` latest checkpoints (``checkpoints/model_T_steps.zip``)."""
-    checkpoints = sorted(
-        (run_dir / "checkpoints").glob("model_*_steps.zip"), key=lambda path: int(path.stem.split("_")[1])
-    )[-count:]
+
+    def steps(path: Path) -> int:
+        return int(path.stem.split("_")[1])
+
+    checkpoints = sorted((run_dir / "checkpoints").glob("model_*_steps.zip"), key=steps)[-count:]
     if len(checkpoints) < count:
         raise SystemExit(f"{run_dir}: --late-checkpoints {count}, but it has {len(checkpoints)} checkpoints")
-    summaries = [model_summary(run_dir, path, episodes, seed) for path in checkpoints]
+    # The end-of-run checkpoint holds the final model's weights: fly final_model.zip instead, whose summary the
+    # final-model table has already computed (model_summary is cached)
+    run_info = run_dir / "run_info.json"
+    final_steps = json.loads(run_info.read_text())["timesteps"] if run_info.exists() else None
+    final = run_dir / "final_model.zip"
+    models = [final if steps(path) == final_steps and final.exists() else path for path in checkpoints]
+    summaries = [model_summary(run_dir, path, episodes, seed) for path in models]
     means = {}
     for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio"):
         values = [summary[key] for summary in summaries]
@@ -143,6 +152,7 @@ def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int
     return means
 
 
+@functools.cache
 def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
     """The run's ``model`` on ``episodes`` random layouts of the run's env config."""
     from stapp_sb3.envs.mutapp import raw_env
