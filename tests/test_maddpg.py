@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import warnings
 
 import numpy as np
@@ -11,6 +12,7 @@ from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env, mutapp_v0
+from stapp_sb3.maddpg.policies import FUSED_ADAM
 
 ALGORITHMS = [MADDPG, MATD3, TD3, DDPG]
 SMALL = dict(learning_starts=60, batch_size=16, buffer_size=2_000, policy_kwargs={"net_arch": [16, 16]}, seed=0)
@@ -242,14 +244,75 @@ def test_predict_names_the_observation_size_it_reads():
 
 
 def test_adam_runs_fused_by_default_and_plain_when_asked():
-    from stapp_sb3.maddpg.policies import FUSED_ADAM
-
     fused = MATD3("MlpPolicy", small_env(), **SMALL)
     assert fused.actor.optimizer.defaults["fused"] is (True if FUSED_ADAM else None)
     plain = MATD3("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": [16, 16], "optimizer_kwargs": {}}))
     assert not plain.critic.optimizer.defaults["fused"]
     plain.learn(100)  # both train
     fused.learn(100)
+
+
+@pytest.mark.skipif(not FUSED_ADAM, reason="fused Adam on the CPU needs torch >= 2.4")
+@pytest.mark.parametrize(
+    ("adam_kwargs", "calls_kernels"), [({}, True), ({"weight_decay": 0.1}, False), ({"amsgrad": True}, False)]
+)
+def test_optimizer_step_makes_adams_update(adam_kwargs, calls_kernels):
+    from stapp_sb3.maddpg.policies import optimizer_step
+
+    th.manual_seed(0)
+    direct = th.nn.Sequential(th.nn.Linear(5, 7), th.nn.ReLU(), th.nn.Linear(7, 2))
+    wrapped = copy.deepcopy(direct)
+    direct_adam, wrapped_adam = (
+        th.optim.Adam(net.parameters(), lr=1e-2, fused=True, **adam_kwargs) for net in (direct, wrapped)
+    )
+    inputs = th.randn(32, 5)
+    step_calls = []
+    adam_step = direct_adam.step
+    for step in range(4):
+        if step == 1:  # the state is made: count the calls of step() from here on
+            direct_adam.step = lambda: step_calls.append(1) or adam_step()
+        if step == 2:  # a learning-rate schedule writes the groups' lr between steps
+            for optimizer in (direct_adam, wrapped_adam):
+                optimizer.param_groups[0]["lr"] = 3e-3
+        for net, optimizer in ((direct, direct_adam), (wrapped, wrapped_adam)):
+            optimizer.zero_grad()
+            net(inputs).square().mean().backward()
+        optimizer_step(direct_adam)
+        wrapped_adam.step()
+        for mine, theirs in zip(direct.parameters(), wrapped.parameters()):
+            assert th.equal(mine, theirs)
+    for mine, theirs in zip(direct_adam.state.values(), wrapped_adam.state.values()):
+        assert all(th.equal(mine[key], theirs[key]) for key in theirs)
+    assert len(step_calls) == (0 if calls_kernels else 3)
+
+
+def test_optimizer_step_runs_the_optimizers_hooks():
+    from stapp_sb3.maddpg.policies import optimizer_step
+
+    net = th.nn.Linear(3, 1)
+    optimizer = th.optim.Adam(net.parameters(), fused=FUSED_ADAM or None)
+    seen = []
+    optimizer.register_step_post_hook(lambda *_: seen.append(True))
+    for _ in range(3):
+        optimizer.zero_grad()
+        net(th.ones(4, 3)).sum().backward()
+        optimizer_step(optimizer)
+    assert seen == [True, True, True]
+
+
+def test_joint_samples_keep_each_step_and_sub_env_together():
+    model = MADDPG("MlpPolicy", small_env(n_envs=3), **dict(SMALL, learning_starts=10_000)).learn(9 * 5)
+    buffer = model.replay_buffer
+    np.random.seed(0)
+    samples = buffer.sample(64)
+    np.random.seed(0)
+    steps, subs = np.random.randint(0, buffer.pos, size=64), np.random.randint(0, buffer.n_sub_envs, size=64)
+    np.testing.assert_array_equal(samples.observations.numpy(), buffer.observations[steps, subs])
+    np.testing.assert_array_equal(samples.next_observations.numpy(), buffer.next_observations[steps, subs])
+    np.testing.assert_array_equal(samples.actions.numpy(), buffer.actions[steps, subs])
+    np.testing.assert_array_equal(samples.rewards.numpy(), buffer.rewards[steps, subs])
+    expected_dones = buffer.dones[steps, subs] * (1 - buffer.timeouts[steps, subs])
+    np.testing.assert_array_equal(samples.dones.numpy(), expected_dones[:, None])
 
 
 def test_row_noise_draws_what_sb3s_vectorized_noise_draws():

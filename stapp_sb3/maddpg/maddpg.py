@@ -17,7 +17,7 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from torch.nn import functional as F
 
 from stapp_sb3.maddpg.buffers import JointReplayBuffer
-from stapp_sb3.maddpg.policies import CentralizedCritic, MADDPGPolicy, MlpPolicy, MultiAgentActor
+from stapp_sb3.maddpg.policies import CentralizedCritic, MADDPGPolicy, MlpPolicy, MultiAgentActor, optimizer_step
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
 
@@ -165,9 +165,9 @@ class MADDPG(OffPolicyAlgorithm):
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
         # Parameter lists of the update, built once: iterating modules is Python work on every gradient step
-        self._actor_parameters = list(self.actor.parameters())
-        self._critic_parameters = list(self.critic.parameters())
-        self._target_parameters = [*self.critic_target.parameters(), *self.actor_target.parameters()]
+        self._actor_parameters: list[th.Tensor] = list(self.actor.parameters())
+        self._critic_parameters: list[th.Tensor] = list(self.critic.parameters())
+        self._target_parameters: list[th.Tensor] = [*self.critic_target.parameters(), *self.actor_target.parameters()]
         self._online_parameters = self._critic_parameters + self._actor_parameters
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
@@ -190,24 +190,25 @@ class MADDPG(OffPolicyAlgorithm):
                     next_actions = next_actions.add_(noise).clamp_(-1, 1)
                 # (n_critics, B, N) -> min over critics -> (B, N); y of eq. 3
                 next_q = self.critic_target(replay.next_observations, next_actions).min(dim=0).values
-                target_q = replay.rewards + (1 - replay.dones) * self.gamma * next_q
+                target_q = th.addcmul(replay.rewards, 1 - replay.dones, next_q, value=self.gamma)  # r + gamma (1-d) Q'
 
             current_q = self.critic(replay.observations, replay.actions)  # (n_critics, B, N)
             # Eq. 3 for every agent i and critic: mean over the batch, summed over agents and critics.
-            critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="none").mean(dim=1).sum()
+            critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="sum") / batch_size
             critic_losses.append(critic_loss.item())
             for parameter in self._critic_parameters:  # zero_grad(set_to_none=True) without the optimizer's wrapper
                 parameter.grad = None
             critic_loss.backward()
-            self.critic.optimizer.step()
+            optimizer_step(self.critic.optimizer)
 
             if self._n_updates % self.policy_delay == 0:
-                actor_loss = -self.policy_objective(replay.observations, replay.actions).mean(dim=0).sum()
+                # Mean over the batch of the Q-values ascended, summed over agents
+                actor_loss = self.policy_objective(replay.observations, replay.actions).sum() / -batch_size
                 actor_losses.append(actor_loss.item())
                 for parameter in self._actor_parameters:
                     parameter.grad = None
                 actor_loss.backward(inputs=self._actor_parameters)  # no gradients for the critic here
-                self.actor.optimizer.step()
+                optimizer_step(self.actor.optimizer)
                 # Polyak: theta' <- (1 - tau) theta' + tau theta, every parameter in one call (a lerp towards theta)
                 with th.no_grad():
                     th._foreach_lerp_(self._target_parameters, self._online_parameters, self.tau)

@@ -17,9 +17,61 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
+from torch.optim import optimizer as th_optimizer
 
 # Adam's fused kernels run on the CPU from torch 2.4 on (CUDA before that).
 FUSED_ADAM = tuple(int(part) for part in th.__version__.split(".")[:2]) >= (2, 4)
+
+
+def optimizer_step(optimizer: th.optim.Optimizer) -> None:
+    """``optimizer.step()``. For a fused Adam on its defaults (one group, float lr, no weight decay, amsgrad, grad
+    scaler or hooks; its state made by a first ``step``) it calls the two kernels that ``step`` ends in, the same
+    update: for networks of this size the wrapper around them (grouping tensors by device, building lists, hooks)
+    costs more than the kernels (``docs/benchmarks.md``)."""
+    groups = optimizer.param_groups
+    group = groups[0]
+    if (
+        type(optimizer) is not th.optim.Adam
+        or len(groups) != 1
+        or not group["fused"]
+        or group["amsgrad"]
+        or group["maximize"]
+        or group["weight_decay"]
+        or group["capturable"]
+        or group["differentiable"]
+        or group.get("decoupled_weight_decay", False)
+        or isinstance(group["lr"], th.Tensor)
+        or getattr(optimizer, "grad_scale", None) is not None  # set by a GradScaler
+        or optimizer._optimizer_step_pre_hooks
+        or optimizer._optimizer_step_post_hooks
+        or th_optimizer._global_optimizer_pre_hooks
+        or th_optimizer._global_optimizer_post_hooks
+    ):
+        optimizer.step()
+        return
+    params = group["params"]
+    if any(parameter.grad is None or parameter not in optimizer.state for parameter in params):
+        optimizer.step()  # the first step makes the state; a parameter without a gradient is skipped there
+        return
+    states = [optimizer.state[parameter] for parameter in params]
+    steps = [state["step"] for state in states]
+    th._foreach_add_(steps, 1)
+    beta1, beta2 = group["betas"]
+    th._fused_adam_(
+        params,
+        [parameter.grad for parameter in params],
+        [state["exp_avg"] for state in states],
+        [state["exp_avg_sq"] for state in states],
+        [],
+        steps,
+        amsgrad=False,
+        lr=group["lr"],
+        beta1=beta1,
+        beta2=beta2,
+        weight_decay=0.0,
+        eps=group["eps"],
+        maximize=False,
+    )
 
 
 class StackedMLP(nn.Module):
