@@ -6,7 +6,8 @@ Compares, in one process with interleaved repeats (medians reported):
   one shared actor with a UAV-index input, one shared critic trunk with a Q head per UAV; MATD3's actors ascend the
   sum of the critics at the current joint action (``policy_gradient="joint"``), MADDPG's eq. 4;
 - the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
-  for MATD3) per UAV, stacked;
+  for MATD3) per UAV, stacked; and MATD3 with ``share_critic=False`` only ("separate critics": the shared actor,
+  a critic pair per UAV);
 - MATD3 with eq. 4's policy gradient (``policy_gradient="replayed"``);
 - per-agent-loop MADDPG and MATD3 written here: the losses and update of eqs. 3-4 with one actor and one (or two)
   critic modules per agent and a Python loop over agents, the way MADDPG is usually written (Lowe et al.'s model:
@@ -137,7 +138,9 @@ class PerAgentLoop:
 
 
 SEPARATE = " (separate networks)"
+SEPARATE_CRITICS = " (separate critics)"
 EQ4 = " (eq. 4)"
+VARIANTS = (SEPARATE, SEPARATE_CRITICS, EQ4)
 
 
 def build(name: str, n_uavs: int):
@@ -154,9 +157,14 @@ def build(name: str, n_uavs: int):
         seed=0,
         device="cpu",
     )
-    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[name.removesuffix(SEPARATE).removesuffix(EQ4)]
+    base = name
+    for variant in VARIANTS:
+        base = base.removesuffix(variant)
+    algorithm = {"td3": TD3, "matd3": MATD3, "maddpg": MADDPG}[base]
     if name.endswith(SEPARATE):
         common.update(share_actor=False, share_critic=False)
+    if name.endswith(SEPARATE_CRITICS):
+        common.update(share_critic=False)
     if name.endswith(EQ4):
         common.update(policy_gradient="replayed")
     model = algorithm("MlpPolicy", env, **common)
@@ -207,7 +215,8 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
-        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + EQ4)
+        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + SEPARATE_CRITICS)
+        names += ("matd3" + EQ4,)
         models = {name: build(name, n_uavs) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
         loops = {
@@ -236,7 +245,7 @@ def main() -> None:
         for name in updates:
             steps = f"{env_rate[name]:.0f}" if name in env_rate else "-"
             ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
-            reference = f"per-agent loop ({name.removesuffix(SEPARATE)})"
+            reference = f"per-agent loop ({name.removesuffix(SEPARATE).removesuffix(SEPARATE_CRITICS)})"
             loop_ratio = f"{update_rate[name] / update_rate[reference]:.1f}x" if reference in update_rate else "-"
             arithmetic = f"{mflop[reference] / mflop[name]:.2f}x" if reference in mflop else "-"
             print(
