@@ -1,0 +1,80 @@
+"""What calling fused Adam's kernels directly (``stapp_sb3.maddpg.policies.optimizer_step``) buys over
+``Adam.step()``, in one process with interleaved repeats (medians): the optimizer step alone on MATD3's critic and
+actor parameters, and whole MATD3 updates (``train(1, batch)``) with each of the two, at batch 256 and at batch 4
+(where what does not scale with the batch is left). Default MATD3, 8 sub-envs, 2 x 128 networks, spec
+observations, torch on one thread (``stapp train``'s default).
+
+    python benchmarks/optimizer_step.py              # N = 5
+    python benchmarks/optimizer_step.py --n-uavs 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+
+import stapp_sb3.maddpg.maddpg as maddpg_module
+from stapp_sb3 import MATD3, make_vec_env
+from stapp_sb3.maddpg.policies import optimizer_step
+
+
+def per_call_us(call, n_calls: int) -> float:
+    started = time.perf_counter()
+    for _ in range(n_calls):
+        call()
+    return (time.perf_counter() - started) / n_calls * 1e6
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--n-uavs", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=11)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    env = make_vec_env(8, seed=0, n_uavs=args.n_uavs, n_threats=2 if args.n_uavs == 3 else 4)
+    model = MATD3(
+        "MlpPolicy",
+        env,
+        learning_starts=0,
+        action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)),
+        policy_kwargs={"net_arch": [128, 128]},
+        seed=0,
+        device="cpu",
+    )
+    model.learn(env.num_envs * 300)  # fill the buffer; every optimizer has its state
+    model.set_logger(configure(None, [""]))
+    print(f"torch {th.__version__}, 1 thread, N = {args.n_uavs}, {args.repeats} interleaved repeats, medians")
+    steps = {"Adam.step()": lambda optimizer: optimizer.step(), "optimizer_step": optimizer_step}
+    print("| what is timed | Adam.step() (us) | optimizer_step (us) | Adam.step() / optimizer_step |")
+    print("|---|---|---|---|")
+    for label, network in (("critic step", model.critic), ("actor step", model.actor)):
+        for parameter in network.parameters():
+            parameter.grad = th.randn_like(parameter) * 1e-6  # a tiny update: the weights stay what they were
+        times: dict[str, list[float]] = {name: [] for name in steps}
+        for _ in range(args.repeats):
+            for name, step in steps.items():
+                times[name].append(per_call_us(lambda step=step, optimizer=network.optimizer: step(optimizer), 200))
+        slow, fast = (statistics.median(times[name]) for name in steps)
+        print(
+            f"| {label} ({sum(p.numel() for p in network.parameters())} parameters) | {slow:.0f} | {fast:.0f}"
+            f" | {slow / fast:.2f}x |"
+        )
+    for batch in (256, 4):
+        times = {name: [] for name in steps}
+        for _ in range(args.repeats):
+            for name, step in steps.items():
+                maddpg_module.optimizer_step = step  # what MADDPG.train calls
+                times[name].append(per_call_us(lambda batch=batch: model.train(1, batch), 100))
+        maddpg_module.optimizer_step = optimizer_step
+        slow, fast = (statistics.median(times[name]) for name in steps)
+        print(f"| MATD3 update, batch {batch} | {slow:.0f} | {fast:.0f} | {slow / fast:.2f}x |")
+
+
+if __name__ == "__main__":
+    main()
