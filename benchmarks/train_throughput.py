@@ -215,8 +215,15 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
-        names = ("td3", "matd3", "maddpg", "matd3" + SEPARATE, "maddpg" + SEPARATE, "matd3" + SEPARATE_CRITICS)
-        names += ("matd3" + EQ4,)
+        names = (
+            "td3",
+            "matd3",
+            "maddpg",
+            "matd3" + SEPARATE,
+            "maddpg" + SEPARATE,
+            "matd3" + SEPARATE_CRITICS,
+            "matd3" + EQ4,
+        )
         models = {name: build(name, n_uavs) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
         loops = {

@@ -12,7 +12,7 @@ from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env, mutapp_v0
-from stapp_sb3.maddpg.policies import FUSED_ADAM
+from stapp_sb3.maddpg.policies import FUSED_ADAM, optimizer_step
 
 ALGORITHMS = [MADDPG, MATD3, TD3, DDPG]
 SMALL = dict(learning_starts=60, batch_size=16, buffer_size=2_000, policy_kwargs={"net_arch": [16, 16]}, seed=0)
@@ -257,8 +257,6 @@ def test_adam_runs_fused_by_default_and_plain_when_asked():
     ("adam_kwargs", "calls_kernels"), [({}, True), ({"weight_decay": 0.1}, False), ({"amsgrad": True}, False)]
 )
 def test_optimizer_step_makes_adams_update(adam_kwargs, calls_kernels):
-    from stapp_sb3.maddpg.policies import optimizer_step
-
     th.manual_seed(0)
     direct = th.nn.Sequential(th.nn.Linear(5, 7), th.nn.ReLU(), th.nn.Linear(7, 2))
     wrapped = copy.deepcopy(direct)
@@ -287,8 +285,6 @@ def test_optimizer_step_makes_adams_update(adam_kwargs, calls_kernels):
 
 
 def test_optimizer_step_runs_the_optimizers_hooks():
-    from stapp_sb3.maddpg.policies import optimizer_step
-
     net = th.nn.Linear(3, 1)
     optimizer = th.optim.Adam(net.parameters(), fused=FUSED_ADAM or None)
     seen = []
