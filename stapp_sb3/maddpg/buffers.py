@@ -102,7 +102,8 @@ class JointReplayBuffer(ReplayBuffer):
         return self._get_samples(steps, subs)
 
     def _get_samples(self, steps: np.ndarray, subs: np.ndarray) -> JointReplayBufferSamples:  # type: ignore[override]
-        # Rows of the (steps * sub-envs) axis: np.take along one axis gathers in half the time of indexing two.
+        # Rows of the (steps * sub-envs) axis: np.take along one axis is faster than indexing two
+        # (benchmarks/update_overhead.py).
         rows = steps * self.n_sub_envs + subs
 
         def gather(array: np.ndarray) -> th.Tensor:

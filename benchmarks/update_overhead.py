@@ -1,11 +1,14 @@
-"""What calling fused Adam's kernels directly (``stapp_sb3.maddpg.policies.optimizer_step``) buys over
-``Adam.step()``, in one process with interleaved repeats (medians): the optimizer step alone on MATD3's critic and
-actor parameters, and whole MATD3 updates (``train(1, batch)``) with each of the two, at batch 256 and at batch 4
-(where what does not scale with the batch is left). Default MATD3, 8 sub-envs, 2 x 128 networks, spec
-observations, torch on one thread (``stapp train``'s default).
+"""Two of the MATD3 update's fixed costs, each against what it replaced, in one process with interleaved repeats
+(medians), default MATD3 at 8 sub-envs, 2 x 128 networks, spec observations, torch on one thread (``stapp
+train``'s default):
+- fused Adam's kernels called directly (``stapp_sb3.maddpg.policies.optimizer_step``) against ``Adam.step()``:
+  the optimizer step alone on MATD3's critic and actor parameters, and whole MATD3 updates (``train(1, batch)``)
+  with each, at batch 256 and at batch 4 (where what does not scale with the batch is left);
+- a minibatch of 256 joint transitions gathered by ``JointReplayBuffer.sample`` (``np.take`` along the flattened
+  vector-step x sub-env axis) against indexing the buffer's two axes, as it did before 0.2.2.
 
-    python benchmarks/optimizer_step.py              # N = 5
-    python benchmarks/optimizer_step.py --n-uavs 3
+    python benchmarks/update_overhead.py              # N = 5
+    python benchmarks/update_overhead.py --n-uavs 3
 """
 
 from __future__ import annotations
@@ -74,6 +77,28 @@ def main() -> None:
         maddpg_module.optimizer_step = optimizer_step
         slow, fast = (statistics.median(times[name]) for name in steps)
         print(f"| MATD3 update, batch {batch} | {slow:.0f} | {fast:.0f} | {slow / fast:.2f}x |")
+
+    buffer = model.replay_buffer
+    samplers = {"two-axis indexing": lambda: two_axis_sample(buffer, 256), "sample": lambda: buffer.sample(256)}
+    times = {name: [] for name in samplers}
+    for _ in range(args.repeats):
+        for name, sample in samplers.items():
+            times[name].append(per_call_us(sample, 500))
+    slow, fast = (statistics.median(times[name]) for name in samplers)
+    print()
+    print("| what is timed | two-axis indexing (us) | JointReplayBuffer.sample (us) | ratio |")
+    print("|---|---|---|---|")
+    print(f"| a minibatch of 256 joint transitions | {slow:.0f} | {fast:.0f} | {slow / fast:.2f}x |")
+
+
+def two_axis_sample(buffer, batch_size: int) -> list[th.Tensor]:
+    """The sampler before 0.2.2: the same random draws, each array indexed by (step, sub-env)."""
+    steps = np.random.randint(0, buffer.buffer_size if buffer.full else buffer.pos, size=batch_size)
+    subs = np.random.randint(0, buffer.n_sub_envs, size=batch_size)
+    dones = buffer.dones[steps, subs] * (1 - buffer.timeouts[steps, subs])
+    arrays = (buffer.observations, buffer.actions, buffer.next_observations)
+    picked = [array[steps, subs] for array in arrays] + [dones[:, None], buffer.rewards[steps, subs]]
+    return [th.from_numpy(array) for array in picked]
 
 
 if __name__ == "__main__":
