@@ -15,23 +15,17 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.logger import configure
-from stable_baselines3.common.noise import NormalActionNoise
+from train_throughput import build, time_updates  # this folder is on sys.path when a script in it runs
 
 import stapp_sb3.maddpg.maddpg as maddpg_module
-from stapp_sb3 import MATD3, make_vec_env
 from stapp_sb3.maddpg.policies import optimizer_step
 
 
 def per_call_us(call, n_calls: int) -> float:
-    started = time.perf_counter()
-    for _ in range(n_calls):
-        call()
-    return (time.perf_counter() - started) / n_calls * 1e6
+    return 1e6 / time_updates(call, n_calls)
 
 
 def main() -> None:
@@ -40,18 +34,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=11)
     args = parser.parse_args()
     th.set_num_threads(1)
-    env = make_vec_env(8, seed=0, n_uavs=args.n_uavs, n_threats=2 if args.n_uavs == 3 else 4)
-    model = MATD3(
-        "MlpPolicy",
-        env,
-        learning_starts=0,
-        action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)),
-        policy_kwargs={"net_arch": [128, 128]},
-        seed=0,
-        device="cpu",
-    )
-    model.learn(env.num_envs * 300)  # fill the buffer; every optimizer has its state
-    model.set_logger(configure(None, [""]))
+    model = build("matd3", args.n_uavs)  # train_throughput.py's MATD3, its buffer filled, every optimizer stepped
     print(f"torch {th.__version__}, 1 thread, N = {args.n_uavs}, {args.repeats} interleaved repeats, medians")
     steps = {"Adam.step()": lambda optimizer: optimizer.step(), "optimizer_step": optimizer_step}
     print("| what is timed | Adam.step() (us) | optimizer_step (us) | Adam.step() / optimizer_step |")
