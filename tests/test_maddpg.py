@@ -299,6 +299,9 @@ def test_optimizer_step_runs_the_optimizers_hooks():
 def test_joint_samples_keep_each_step_and_sub_env_together():
     model = MADDPG("MlpPolicy", small_env(n_envs=3), **dict(SMALL, learning_starts=10_000)).learn(9 * 5)
     buffer = model.replay_buffer
+    rng = np.random.default_rng(1)  # ends and time limits in some rows: the dones column must pick the right ones
+    buffer.dones[:] = rng.random(buffer.dones.shape) < 0.5
+    buffer.timeouts[:] = rng.random(buffer.timeouts.shape) < 0.5
     np.random.seed(0)
     samples = buffer.sample(64)
     np.random.seed(0)
