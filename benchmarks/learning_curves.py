@@ -10,6 +10,7 @@ With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N f
 episodes than the evaluations during training have. With ``--late-checkpoints K`` (and ``--final-episodes N``) it
 flies each run's K latest checkpoints the same way (the last of them is the end-of-run model) and averages them per
 run: one snapshot of a policy that still changes from evaluation to evaluation is a noisy measure of a rare event.
+Both also print the UAV-UAV collisions of those flights by where they happen (``collision_kinds``).
 
     python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
         --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png --final-episodes 3000
@@ -23,7 +24,7 @@ import functools
 import glob
 import json
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -146,7 +147,7 @@ def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int
     models = [final if steps(path) == final_steps and final.exists() else path for path in checkpoints]
     summaries = [model_summary(run_dir, path, episodes, seed) for path in models]
     means = {}
-    for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio"):
+    for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio", *COLLISION_KINDS):
         values = [summary[key] for summary in summaries]
         means[key] = None if None in values else float(np.mean(values))  # no distance optimum where targets move
     return means
@@ -161,12 +162,34 @@ def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
     from stapp_sb3.training import load_train_config
 
     config = load_train_config(run_dir / "config.yaml")
-    policy = load_policy(f"{config.algo}:{model}", raw_env(**config.env_kwargs))
-    summary = dict(evaluate_random(policy, episodes, seed, config.env_kwargs).summary)
+    env = raw_env(**config.env_kwargs)
+    policy = load_policy(f"{config.algo}:{model}", env)
+    result = evaluate_random(policy, episodes, seed, config.env_kwargs)
+    summary = dict(result.summary)
     # CPBAA's denominator is UAV-steps, so a policy that completes sooner collides at a higher rate for as many
     # collisions: count them per episode as well (pair-steps; CPBAA x steps x UAVs)
     summary["collisions_per_episode"] = summary["cpbaa"] * summary["mean_steps"] * config.n_uavs
+    summary.update(collision_kinds(result.records, env.sizes["agent"], env.sizes["target"]))
     return summary
+
+
+COLLISION_KINDS = ("past a UAV on a target", "both on targets", "both in flight")
+
+
+def collision_kinds(records: list, uav_radius: float, target_radius: float) -> dict[str, float]:
+    """UAV-UAV collision pair-steps an episode by where they happen, from the positions after each step: "past a
+    UAV on a target" (one UAV of the pair within ``target_radius`` of a target centre, the other not), "both on
+    targets", "both in flight". The three add up to the episodes' collision count (``collisions_per_episode``)."""
+    counts = dict.fromkeys(COLLISION_KINDS, 0)
+    for record in records:
+        positions, targets = record.agents[1:], record.targets[1:]  # (steps, N, 2), (steps, N_T, 2)
+        gaps = np.linalg.norm(positions[:, :, None] - positions[:, None], axis=-1)  # (steps, N, N)
+        on_target = (np.linalg.norm(positions[:, :, None] - targets[:, None], axis=-1) < target_radius).any(-1)
+        steps, first, second = np.nonzero(np.triu(gaps < 2 * uav_radius, k=1))
+        on = on_target[steps, first].astype(int) + on_target[steps, second]
+        for kind, held in zip(COLLISION_KINDS, (1, 2, 0)):
+            counts[kind] += int(np.count_nonzero(on == held))
+    return {kind: count / len(records) for kind, count in counts.items()}
 
 
 def final_row(label: str, summaries: list[dict]) -> str:
@@ -183,6 +206,21 @@ def final_row(label: str, summaries: list[dict]) -> str:
         cell("distance_ratio"),
     ]
     return f"| {label} | {len(summaries)} | " + " | ".join(cells) + " |"
+
+
+def kinds_row(label: str, summaries: list[dict]) -> str:
+    return (
+        f"| {label} | {len(summaries)} | "
+        + " | ".join(mean_std([summary[kind] for summary in summaries]) for kind in COLLISION_KINDS)
+        + " |"
+    )
+
+
+FLOWN_HEADING = (
+    "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | UAV-UAV collisions an episode | distance ratio |\n"
+    "|---|---|---|---|---|---|---|---|"
+)
+KINDS_HEADING = "| group | runs | " + " | ".join(COLLISION_KINDS) + " |\n|---|---|---|---|---|"
 
 
 def main() -> None:
@@ -255,32 +293,33 @@ def main() -> None:
             "| group | runs | TCR (each run) | TCR | CPBAA |\n|---|---|---|---|---|",
             (at_timesteps_row(label, runs, args.at_timesteps) for label, runs in groups.items()),
         )
+    flown: dict[str, dict[str, list[dict]]] = {}  # models flown -> group -> a summary per run
+
+    def fly_rows(models: str, summarize: Callable[[Path], dict]) -> Iterator[str]:
+        flown[models] = {}
+        for label, runs in folders.items():
+            flown[models][label] = [summarize(run) for run in runs]
+            yield final_row(label, flown[models][label])
+
     if args.final_episodes:
         print_table(
             f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}), mean ± std over runs:\n"
-            "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | UAV-UAV collisions an episode | distance ratio |\n"
-            "|---|---|---|---|---|---|---|---|",
-            (
-                final_row(label, [final_model_summary(run, args.final_episodes, args.final_seed) for run in runs])
-                for label, runs in folders.items()
-            ),
+            f"{FLOWN_HEADING}",
+            fly_rows("Final models", lambda run: final_model_summary(run, args.final_episodes, args.final_seed)),
         )
     if args.late_checkpoints:
         print_table(
             f"\nThe {args.late_checkpoints} latest checkpoints of each run on the same layouts, averaged per run,"
-            " mean ± std over runs:\n"
-            "| group | runs | TCR (each run) | TCR | CPBAA | CPBAT | UAV-UAV collisions an episode | distance ratio |\n"
-            "|---|---|---|---|---|---|---|---|",
-            (
-                final_row(
-                    label,
-                    [
-                        late_checkpoints_summary(run, args.late_checkpoints, args.final_episodes, args.final_seed)
-                        for run in runs
-                    ],
-                )
-                for label, runs in folders.items()
+            f" mean ± std over runs:\n{FLOWN_HEADING}",
+            fly_rows(
+                f"The {args.late_checkpoints} latest checkpoints",
+                lambda run: late_checkpoints_summary(run, args.late_checkpoints, args.final_episodes, args.final_seed),
             ),
+        )
+    for models, summaries_by_group in flown.items():
+        print_table(
+            f"\n{models}: UAV-UAV collisions an episode by where they happen, mean ± std over runs:\n{KINDS_HEADING}",
+            (kinds_row(label, summaries) for label, summaries in summaries_by_group.items()),
         )
 
 

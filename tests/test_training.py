@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import subprocess
 import sys
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +21,7 @@ from stapp_sb3.cli import main
 from stapp_sb3.config import config_from_dict
 from stapp_sb3.envs.encoding import AssignmentEncoding
 from stapp_sb3.evaluation import evaluate_random
-from stapp_sb3.policy import load_policy
+from stapp_sb3.policy import RandomPolicy, load_policy
 from stapp_sb3.safety import SafetyFilter
 from stapp_sb3.training import TrainConfig, latest_checkpoint, load_train_config, train
 from stapp_sb3.vec import make_vec_env
@@ -289,6 +291,44 @@ def test_matd3_trains_to_quality_in_20_minutes(shared_dir, tmp_path):
     assert all(entry["tcr"] >= 0.9 for entry in history if entry["wall_seconds"] >= 900)
 
 
+def learning_curves_module():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_curves.py"
+    spec = importlib.util.spec_from_file_location("learning_curves", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_collision_kinds_split_the_envs_collision_count():
+    """Every UAV-UAV collision pair-step the env counts falls in exactly one kind, by how many of the pair cover a
+    target; checked on random flights (which collide) and on a hand-made step of each kind."""
+    learning_curves = learning_curves_module()
+    env = mutapp_v0.raw_env(n_uavs=5, n_threats=1, max_steps=30)
+    result = evaluate_random(RandomPolicy(0), 40, 5, env.config)
+    kinds = learning_curves.collision_kinds(result.records, env.sizes["agent"], env.sizes["target"])
+    counted = sum(int(record.agent_agent_collisions.sum()) for record in result.records)
+    assert counted > 0
+    assert sum(kinds.values()) * len(result.records) == pytest.approx(counted)
+
+    targets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.5], [0.9, 0.9], [-0.9, -0.9]])
+
+    def kinds_of_one_step(uavs: list[list[float]]) -> dict[str, float]:
+        positions = np.array([uavs, uavs])  # the layout, then the one step
+        step = {"agents": positions, "targets": np.stack([targets, targets])}
+        return learning_curves.collision_kinds([replace(result.records[0], **step)], 0.05, 0.10)
+
+    # UAV 0 holds on target 0 and UAV 1 passes it; UAVs 2 and 3 meet in flight; UAV 4 alone on target 4
+    uavs = [[0.05, 0.0], [0.05, 0.09], [0.3, -0.5], [0.35, -0.5], [-0.9, -0.9]]
+    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 1, "both on targets": 0, "both in flight": 1}
+    uavs[1] = [0.49, 0.0]  # UAV 1 on target 1, 0.44 from UAV 0
+    uavs[4] = [0.41, 0.0]  # on target 1 too (0.09 from its centre), 0.08 from UAV 1
+    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 0, "both on targets": 1, "both in flight": 1}
+    uavs[4] = [0.395, 0.0]  # just outside target 1, 0.095 from UAV 1
+    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 1, "both on targets": 0, "both in flight": 1}
+    uavs[3] = [0.3, -0.39]  # 0.11 from UAV 2: no collision
+    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 1, "both on targets": 0, "both in flight": 0}
+
+
 def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
     """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations,
     --final-episodes flies each run's final model on fresh layouts of its own env, and --late-checkpoints K
@@ -304,7 +344,8 @@ def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
     early_table, final_table, late_table = (
         part.splitlines()
         for part in re.split(
-            "Final models on 5 random layouts|2 latest checkpoints", printed.stdout.split("first 3600 s")[1]
+            "Final models on 5 random layouts|2 latest checkpoints",
+            printed.stdout.split("first 3600 s")[1].split("Final models: UAV-UAV collisions")[0],
         )
     )
     env = mutapp_v0.raw_env(max_steps=10)
@@ -324,6 +365,8 @@ def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
         tcr, cpbaa = np.mean([s["tcr"] for s in late]), 100 * np.mean([s["cpbaa"] for s in late])
         row = f"| {algo.upper()} | 1 | {tcr:.3f} | {tcr:.3f} ± 0.000 | {cpbaa:.3f}%"
         assert any(line.startswith(row) for line in late_table), (row, late_table)
+    for table in printed.stdout.split("by where they happen")[1:]:  # final models, then the late checkpoints
+        assert [line.split(" | ")[0] for line in table.splitlines()[3:5]] == ["| TD3", "| MATD3"], table
     refused = subprocess.run([*command, "--final-episodes", "-1"], capture_output=True, text=True)
     assert refused.returncode == 2 and "--final-episodes" in refused.stderr
     refused = subprocess.run([*command, "--late-checkpoints", "2"], capture_output=True, text=True)
