@@ -173,22 +173,28 @@ def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
     return summary
 
 
-COLLISION_KINDS = ("past a UAV on a target", "both on targets", "both in flight")
+# Indexed by how many UAVs of a colliding pair are at their targets
+COLLISION_KINDS = ("both in flight", "past a UAV at its target", "both at their targets")
 
 
 def collision_kinds(records: list, uav_radius: float, target_radius: float) -> dict[str, float]:
-    """UAV-UAV collision pair-steps an episode by where they happen, from the positions after each step: "past a
-    UAV on a target" (one UAV of the pair within ``target_radius`` of a target centre, the other not), "both on
-    targets", "both in flight". The three add up to the episodes' collision count (``collisions_per_episode``)."""
+    """UAV-UAV collision pair-steps an episode by where they happen, from the positions after each step. A UAV is
+    at its target when it is within ``target_radius`` of the target that the one-to-one assignment of least total
+    distance gives it (the assignment encoding's, on those positions): "both in flight", "past a UAV at its target"
+    (one of the pair is, the other flies by or through that UAV's target) and "both at their targets" (neighbours
+    on two targets). The three add up to the episodes' collision count (``collisions_per_episode``)."""
+    from scipy.optimize import linear_sum_assignment
+
     counts = dict.fromkeys(COLLISION_KINDS, 0)
     for record in records:
         positions, targets = record.agents[1:], record.targets[1:]  # (steps, N, 2), (steps, N_T, 2)
         gaps = np.linalg.norm(positions[:, :, None] - positions[:, None], axis=-1)  # (steps, N, N)
-        on_target = (np.linalg.norm(positions[:, :, None] - targets[:, None], axis=-1) < target_radius).any(-1)
-        steps, first, second = np.nonzero(np.triu(gaps < 2 * uav_radius, k=1))
-        on = on_target[steps, first].astype(int) + on_target[steps, second]
-        for kind, held in zip(COLLISION_KINDS, (1, 2, 0)):
-            counts[kind] += int(np.count_nonzero(on == held))
+        for step, first, second in zip(*np.nonzero(np.triu(gaps < 2 * uav_radius, k=1))):
+            distances = np.linalg.norm(positions[step][:, None] - targets[step][None], axis=-1)  # (N, N_T)
+            uavs, assigned = linear_sum_assignment(distances)
+            at_target = np.zeros(len(positions[step]), dtype=bool)
+            at_target[uavs] = distances[uavs, assigned] < target_radius
+            counts[COLLISION_KINDS[int(at_target[first]) + int(at_target[second])]] += 1
     return {kind: count / len(records) for kind, count in counts.items()}
 
 

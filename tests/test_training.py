@@ -300,8 +300,8 @@ def learning_curves_module():
 
 
 def test_collision_kinds_split_the_envs_collision_count():
-    """Every UAV-UAV collision pair-step the env counts falls in exactly one kind, by how many of the pair cover a
-    target; checked on random flights (which collide) and on a hand-made step of each kind."""
+    """Every UAV-UAV collision pair-step the env counts falls in exactly one kind, by how many of the pair are at
+    their assigned targets; checked on random flights (which collide) and on hand-made steps of each kind."""
     learning_curves = learning_curves_module()
     env = mutapp_v0.raw_env(n_uavs=5, n_threats=1, max_steps=30)
     result = evaluate_random(RandomPolicy(0), 40, 5, env.config)
@@ -310,23 +310,25 @@ def test_collision_kinds_split_the_envs_collision_count():
     assert counted > 0
     assert sum(kinds.values()) * len(result.records) == pytest.approx(counted)
 
-    targets = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.5], [0.9, 0.9], [-0.9, -0.9]])
-
-    def kinds_of_one_step(uavs: list[list[float]]) -> dict[str, float]:
+    def kinds_of_one_step(uavs: list[list[float]], targets: list[list[float]]) -> dict[str, float]:
         positions = np.array([uavs, uavs])  # the layout, then the one step
-        step = {"agents": positions, "targets": np.stack([targets, targets])}
+        step = {"agents": positions, "targets": np.array([targets, targets])}
         return learning_curves.collision_kinds([replace(result.records[0], **step)], 0.05, 0.10)
 
-    # UAV 0 holds on target 0 and UAV 1 passes it; UAVs 2 and 3 meet in flight; UAV 4 alone on target 4
-    uavs = [[0.05, 0.0], [0.05, 0.09], [0.3, -0.5], [0.35, -0.5], [-0.9, -0.9]]
-    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 1, "both on targets": 0, "both in flight": 1}
-    uavs[1] = [0.49, 0.0]  # UAV 1 on target 1, 0.44 from UAV 0
-    uavs[4] = [0.41, 0.0]  # on target 1 too (0.09 from its centre), 0.08 from UAV 1
-    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 0, "both on targets": 1, "both in flight": 1}
-    uavs[4] = [0.395, 0.0]  # just outside target 1, 0.095 from UAV 1
-    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 1, "both on targets": 0, "both in flight": 1}
-    uavs[3] = [0.3, -0.39]  # 0.11 from UAV 2: no collision
-    assert kinds_of_one_step(uavs) == {"past a UAV on a target": 1, "both on targets": 0, "both in flight": 0}
+    def only(kind: str) -> dict[str, float]:
+        return {name: float(name == kind) for name in learning_curves.COLLISION_KINDS}
+
+    targets = [[0.0, 0.0], [0.6, 0.0], [-0.8, 0.8]]
+    # UAV 0 holds at target 0 and UAV 1, on its way to target 1, passes 0.09 from it; UAV 2 at target 2
+    assert kinds_of_one_step([[0.05, 0.0], [0.05, 0.09], [-0.8, 0.8]], targets) == only("past a UAV at its target")
+    # UAV 1 flies through target 0's disc, 0.05 from UAV 0: the assignment gives target 0 to one of them only
+    assert kinds_of_one_step([[0.07, 0.0], [0.02, 0.0], [-0.8, 0.8]], targets) == only("past a UAV at its target")
+    # Neighbours at targets 0.2 apart, 0.08 from each other
+    neighbours = [[0.0, 0.0], [0.2, 0.0], [-0.8, 0.8]]
+    assert kinds_of_one_step([[0.06, 0.0], [0.14, 0.0], [-0.8, 0.8]], neighbours) == only("both at their targets")
+    # Two UAVs meet far from every target; and the same 0.11 apart, no collision
+    assert kinds_of_one_step([[0.3, -0.5], [0.35, -0.5], [-0.8, 0.8]], targets) == only("both in flight")
+    assert sum(kinds_of_one_step([[0.3, -0.5], [0.3, -0.39], [-0.8, 0.8]], targets).values()) == 0
 
 
 def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
