@@ -10,7 +10,8 @@ With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N f
 episodes than the evaluations during training have. With ``--late-checkpoints K`` (and ``--final-episodes N``) it
 flies each run's K latest checkpoints the same way (the last of them is the end-of-run model) and averages them per
 run: one snapshot of a policy that still changes from evaluation to evaluation is a noisy measure of a rare event.
-Both also print the UAV-UAV collisions of those flights by where they happen (``collision_kinds``).
+Both also print the UAV-UAV collisions of those flights by where they happen (``collision_kinds``), and both fly
+each model with its own arrival hold unless ``--arrival-radius R`` gives another (0: none).
 
     python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
         --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png --final-episodes 3000
@@ -122,15 +123,17 @@ def mean_std(values: list[float], percent: bool = False) -> str:
     return f"{array.mean():.3f}{unit} ± {array.std():.3f}{unit}"
 
 
-def final_model_summary(run_dir: Path, episodes: int, seed: int) -> dict:
+def final_model_summary(run_dir: Path, episodes: int, seed: int, arrival_radius: float | None = None) -> dict:
     """The run's final model on ``episodes`` random layouts of its own env config."""
     model = run_dir / "final_model.zip"
     if not model.exists():
         raise SystemExit(f"{run_dir}: no final_model.zip (is the run still training?)")
-    return model_summary(run_dir, model, episodes, seed)
+    return model_summary(run_dir, model, episodes, seed, arrival_radius)
 
 
-def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int) -> dict:
+def late_checkpoints_summary(
+    run_dir: Path, count: int, episodes: int, seed: int, arrival_radius: float | None = None
+) -> dict:
     """The mean of ``model_summary`` over the run's ``count`` latest checkpoints (``checkpoints/model_T_steps.zip``)."""
 
     def steps(path: Path) -> int:
@@ -145,7 +148,7 @@ def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int
     final_steps = json.loads(run_info.read_text())["timesteps"] if run_info.exists() else None
     final = run_dir / "final_model.zip"
     models = [final if steps(path) == final_steps and final.exists() else path for path in checkpoints]
-    summaries = [model_summary(run_dir, path, episodes, seed) for path in models]
+    summaries = [model_summary(run_dir, path, episodes, seed, arrival_radius) for path in models]
     means = {}
     for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio", *COLLISION_KINDS):
         values = [summary[key] for summary in summaries]
@@ -154,8 +157,9 @@ def late_checkpoints_summary(run_dir: Path, count: int, episodes: int, seed: int
 
 
 @functools.cache
-def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
-    """The run's ``model`` on ``episodes`` random layouts of the run's env config."""
+def model_summary(run_dir: Path, model: Path, episodes: int, seed: int, arrival_radius: float | None = None) -> dict:
+    """The run's ``model`` on ``episodes`` random layouts of the run's env config, flown with its own arrival hold
+    or, if given, with ``arrival_radius`` (0: none)."""
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.evaluation import evaluate_random
     from stapp_sb3.policy import load_policy
@@ -163,7 +167,13 @@ def model_summary(run_dir: Path, model: Path, episodes: int, seed: int) -> dict:
 
     config = load_train_config(run_dir / "config.yaml")
     env = raw_env(**config.env_kwargs)
-    policy = load_policy(f"{config.algo}:{model}", env)
+    try:
+        policy = load_policy(f"{config.algo}:{model}", env, arrival_radius=arrival_radius)
+    except ValueError as error:
+        if arrival_radius is None:
+            raise
+        # a radius the hold refuses, or a model without the assignment encoding that the hold reads
+        raise SystemExit(f"--arrival-radius {arrival_radius}: {error}") from None
     result = evaluate_random(policy, episodes, seed, config.env_kwargs)
     summary = dict(result.summary)
     # CPBAA's denominator is UAV-steps, so a policy that completes sooner collides at a higher rate for as many
@@ -242,12 +252,16 @@ def main() -> None:
     parser.add_argument(
         "--late-checkpoints", type=int, default=0, help="also fly each run's K latest checkpoints (0: no)"
     )
+    parser.add_argument(
+        "--arrival-radius", type=float, help="fly the models with this arrival hold (0: none; default: each one's own)"
+    )
     args = parser.parse_args()
     for flag, value in (
         ("--early", args.early),
         ("--at-timesteps", args.at_timesteps),
         ("--final-episodes", args.final_episodes),
         ("--late-checkpoints", args.late_checkpoints),
+        ("--arrival-radius", args.arrival_radius or 0),
     ):
         if value < 0:
             parser.error(f"{flag}: expected a number >= 0, got {value}")
@@ -299,6 +313,7 @@ def main() -> None:
             "| group | runs | TCR (each run) | TCR | CPBAA |\n|---|---|---|---|---|",
             (at_timesteps_row(label, runs, args.at_timesteps) for label, runs in groups.items()),
         )
+    hold = {None: "", 0: ", without the arrival hold"}.get(args.arrival_radius, f", arrival hold {args.arrival_radius}")
     flown: dict[str, dict[str, list[dict]]] = {}  # models flown -> group -> a summary per run
 
     def fly_rows(models: str, summarize: Callable[[Path], dict]) -> Iterator[str]:
@@ -309,9 +324,12 @@ def main() -> None:
 
     if args.final_episodes:
         print_table(
-            f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}), mean ± std over runs:\n"
-            f"{FLOWN_HEADING}",
-            fly_rows("Final models", lambda run: final_model_summary(run, args.final_episodes, args.final_seed)),
+            f"\nFinal models on {args.final_episodes} random layouts (seed {args.final_seed}){hold}, mean ± std over"
+            f" runs:\n{FLOWN_HEADING}",
+            fly_rows(
+                "Final models",
+                lambda run: final_model_summary(run, args.final_episodes, args.final_seed, args.arrival_radius),
+            ),
         )
     if args.late_checkpoints:
         print_table(
@@ -319,7 +337,9 @@ def main() -> None:
             f" mean ± std over runs:\n{FLOWN_HEADING}",
             fly_rows(
                 f"The {args.late_checkpoints} latest checkpoints",
-                lambda run: late_checkpoints_summary(run, args.late_checkpoints, args.final_episodes, args.final_seed),
+                lambda run: late_checkpoints_summary(
+                    run, args.late_checkpoints, args.final_episodes, args.final_seed, args.arrival_radius
+                ),
             ),
         )
     for models, summaries_by_group in flown.items():

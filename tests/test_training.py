@@ -369,6 +369,20 @@ def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
         assert any(line.startswith(row) for line in late_table), (row, late_table)
     for table in printed.stdout.split("by where they happen")[1:]:  # final models, then the late checkpoints
         assert [line.split(" | ")[0] for line in table.splitlines()[3:5]] == ["| TD3", "| MATD3"], table
+    unheld = subprocess.run(
+        [*command, "--final-episodes", "5", "--arrival-radius", "0"], capture_output=True, text=True
+    )
+    assert unheld.returncode == 0, unheld.stderr
+    assert "Final models on 5 random layouts (seed 11), without the arrival hold" in unheld.stdout
+    for algo, result in results.items():
+        policy = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", env, arrival_radius=0)
+        final = evaluate_random(policy, 5, 11, env.config).summary
+        row = f"| {algo.upper()} | 1 | {final['tcr']:.3f} | {final['tcr']:.3f} ± 0.000 | {100 * final['cpbaa']:.3f}%"
+        assert row in unheld.stdout, (row, unheld.stdout)
+    too_wide = subprocess.run(
+        [*command, "--final-episodes", "2", "--arrival-radius", "0.5"], capture_output=True, text=True
+    )
+    assert too_wide.returncode != 0 and "--arrival-radius 0.5: arrival_radius: expected 0 <" in too_wide.stderr
     refused = subprocess.run([*command, "--final-episodes", "-1"], capture_output=True, text=True)
     assert refused.returncode == 2 and "--final-episodes" in refused.stderr
     refused = subprocess.run([*command, "--late-checkpoints", "2"], capture_output=True, text=True)
