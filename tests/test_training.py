@@ -333,8 +333,9 @@ def test_collision_kinds_split_the_envs_collision_count():
 
 def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
     """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations,
-    --final-episodes flies each run's final model on fresh layouts of its own env, and --late-checkpoints K
-    averages its K latest checkpoints flown the same way."""
+    --final-episodes flies each run's final model on fresh layouts of its own env, --late-checkpoints K averages its K
+    latest checkpoints flown the same way, each with a table of its collisions by kind, and --arrival-radius flies
+    them with another arrival hold."""
     results = {algo: train(tiny_config(tmp_path / algo, algo=algo, checkpoint_freq=300)) for algo in ("td3", "matd3")}
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_curves.py"
     groups = [argument for algo in results for argument in ("--group", f"{algo.upper()}={tmp_path / algo}/*")]
