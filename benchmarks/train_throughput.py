@@ -14,6 +14,10 @@ Compares, in one process with interleaved repeats (medians reported):
   the same model as "separate networks"): MADDPG's and MATD3's (eq. 4), and MATD3's with the joint policy
   gradient; each of our algorithms is compared with the loop of its own update.
 
+Updates/s are medians over the repeats. A ratio against a per-agent loop is the median (with quartiles) of
+``--pairs`` ratios, each of two blocks of 10 updates timed back to back: the machine's speed drifts by tens of
+percent within seconds, which a ratio of medians timed minutes apart carries, and a pair shares.
+
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
 vector step, 2 x 128 networks. Each row also gives the arithmetic of one update (matmul MFLOP, forward and backward,
 counted by ``torch.utils.flop_counter`` over two updates, so that a delayed actor step counts half): an update
@@ -186,6 +190,20 @@ def time_updates(update, n_updates: int) -> float:
     return n_updates / (time.perf_counter() - started)
 
 
+def paired_ratios(update, reference, n_updates: int, pairs: int) -> list[float]:
+    """updates/s of ``update`` over ``reference``'s, one ratio per pair of blocks of ``n_updates`` timed back to
+    back (which goes first alternates): this machine's speed drifts by tens of percent over seconds, and a pair
+    sees the same drift on both sides."""
+    ratios = []
+    for pair in range(pairs):
+        if pair % 2:
+            reference_rate, rate = time_updates(reference, n_updates), time_updates(update, n_updates)
+        else:
+            rate, reference_rate = time_updates(update, n_updates), time_updates(reference, n_updates)
+        ratios.append(rate / reference_rate)
+    return ratios
+
+
 def matmul_mflop(update) -> float:
     """Matmul MFLOP of one update, the mean of two (MATD3 steps its actors every second update)."""
     counter = FlopCounterMode(display=False)
@@ -201,12 +219,17 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="short measurements")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (stapp train's default: 1)")
+    parser.add_argument("--pairs", type=int, default=30, help="paired blocks of each ratio against a per-agent loop")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     vector_steps, n_updates = (60, 60) if args.quick else (400, 300)
+    if args.pairs < 1:
+        parser.error(f"--pairs: expected an integer >= 1, got {args.pairs}")
+    pairs = 4 if args.quick else args.pairs
     print(
         f"torch {th.__version__}, {th.get_num_threads()} threads; {N_ENVS} sub-envs, batch {BATCH}, 2x128 nets;"
-        f" {args.repeats} interleaved repeats, medians"
+        f" {args.repeats} interleaved repeats, medians; ratios to a loop: median (quartiles) of {pairs} paired"
+        f" blocks of 10 updates"
     )
     floors: list[str] = []
     print(
@@ -249,11 +272,15 @@ def main() -> None:
                 update_rates[name].append(time_updates(update, n_updates))
         env_rate = {name: statistics.median(rates) for name, rates in env_rates.items()}
         update_rate = {name: statistics.median(rates) for name, rates in update_rates.items()}
-        for name in updates:
+        for name, update in updates.items():
             steps = f"{env_rate[name]:.0f}" if name in env_rate else "-"
             ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
             reference = f"per-agent loop ({name.removesuffix(SEPARATE).removesuffix(SEPARATE_CRITICS)})"
-            loop_ratio = f"{update_rate[name] / update_rate[reference]:.1f}x" if reference in update_rate else "-"
+            loop_ratio = "-"
+            if reference in update_rate:
+                ratios = paired_ratios(update, updates[reference], 10, pairs)
+                low, middle, high = np.percentile(ratios, [25, 50, 75])
+                loop_ratio = f"{middle:.1f}x ({low:.1f}-{high:.1f})"
             arithmetic = f"{mflop[reference] / mflop[name]:.2f}x" if reference in mflop else "-"
             print(
                 f"| {n_uavs} | {name} | {steps} | {update_rate[name]:.0f} | {ratio} | {loop_ratio}"
