@@ -15,8 +15,8 @@ Compares, in one process with interleaved repeats (medians reported):
   gradient; each of our algorithms is compared with the loop of its own update.
 
 Updates/s are medians over the repeats. A ratio against a per-agent loop is the median (with quartiles) of
-``--pairs`` ratios, each of two blocks of 10 updates timed back to back: the machine's speed drifts by tens of
-percent within seconds, which a ratio of medians timed minutes apart carries, and a pair shares.
+``--pairs`` ratios, each of two blocks of 10 updates timed back to back: this machine's speed drifts within
+seconds, which a ratio of two medians timed a minute apart carries and a pair shares.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
 vector step, 2 x 128 networks. Each row also gives the arithmetic of one update (matmul MFLOP, forward and backward,
@@ -192,8 +192,7 @@ def time_updates(update, n_updates: int) -> float:
 
 def paired_ratios(update, reference, n_updates: int, pairs: int) -> list[float]:
     """updates/s of ``update`` over ``reference``'s, one ratio per pair of blocks of ``n_updates`` timed back to
-    back (which goes first alternates): this machine's speed drifts by tens of percent over seconds, and a pair
-    sees the same drift on both sides."""
+    back (which goes first alternates)."""
     ratios = []
     for pair in range(pairs):
         if pair % 2:
