@@ -55,23 +55,24 @@ def optimizer_step(optimizer: th.optim.Optimizer) -> None:
         return
     states = [optimizer.state[parameter] for parameter in params]
     steps = [state["step"] for state in states]
-    th._foreach_add_(steps, 1)
     beta1, beta2 = group["betas"]
-    th._fused_adam_(
-        params,
-        [parameter.grad for parameter in params],
-        [state["exp_avg"] for state in states],
-        [state["exp_avg_sq"] for state in states],
-        [],
-        steps,
-        amsgrad=False,
-        lr=group["lr"],
-        beta1=beta1,
-        beta2=beta2,
-        weight_decay=0.0,
-        eps=group["eps"],
-        maximize=False,
-    )
+    with th.no_grad():  # as step() runs them: in-place updates of leaves that require grad
+        th._foreach_add_(steps, 1)
+        th._fused_adam_(
+            params,
+            [parameter.grad for parameter in params],
+            [state["exp_avg"] for state in states],
+            [state["exp_avg_sq"] for state in states],
+            [],
+            steps,
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=0.0,
+            eps=group["eps"],
+            maximize=False,
+        )
 
 
 class StackedMLP(nn.Module):
