@@ -78,6 +78,7 @@ class TrainConfig:
         0.07,
         "when the model flies (evaluation, stapp evaluate), each UAV stops this far from its target's centre (0: off)",
     )
+    hold_in_training: bool = option(False, "train with the arrival hold in the loop, as the model flies")
     # Vectorization
     n_envs: int = option(8, "copies of the env in the VecEnv")
     num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
@@ -170,6 +171,8 @@ class TrainConfig:
                 "arrival_radius: the arrival hold reads each UAV's target from the assignment encoding; with "
                 f"observation_encoding {self.observation_encoding!r} set arrival_radius 0"
             )
+        if self.hold_in_training and not self.arrival_radius:
+            raise ValueError("hold_in_training: there is no hold to train with at arrival_radius 0")
         if self.time_limit is not None and self.time_limit <= 0:
             raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
         env = raw_env(**self.env_kwargs)  # the env's own checks, before anything is written
@@ -498,7 +501,13 @@ def train(
     run_dir = Path(run_dir) if run_dir is not None else new_run_dir(config)
     run_dir.mkdir(parents=True, exist_ok=True)
     env = make_vec_env(
-        config.n_envs, config.num_cpus, config.seed, config.observation_encoding, config.shield, **config.env_kwargs
+        config.n_envs,
+        config.num_cpus,
+        config.seed,
+        config.observation_encoding,
+        config.shield,
+        config.arrival_radius if config.hold_in_training else 0.0,
+        **config.env_kwargs,
     )
     if resume:
         checkpoint = latest_checkpoint(run_dir)

@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 from supersuit.vector import MarkovVectorEnv
 
+from stapp_sb3.arrival import HeldActions
 from stapp_sb3.envs.encoding import EncodedObservations, make_encoding
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.safety import ShieldedActions
@@ -164,6 +165,7 @@ def make_vec_env(
     seed: int | None = None,
     observation_encoding: str = "spec",
     shield: bool = False,
+    arrival_radius: float = 0.0,
     **env_kwargs: Any,
 ) -> VecEnv:
     """SB3 ``VecEnv`` of ``n_envs`` MUTAPP envs, ``n_envs * n_uavs`` rows (row ``k * n_uavs + i`` = sub-env k, UAV i).
@@ -173,6 +175,8 @@ def make_vec_env(
     :param seed: sub-env k is seeded with ``seed + k`` at the first reset (None: unseeded)
     :param observation_encoding: "spec" (the env's observations) or "assignment" (``stapp_sb3.envs.encoding``)
     :param shield: pass the actions through the safety filter before each step (``stapp_sb3.safety.ShieldedActions``)
+    :param arrival_radius: cap the actions by the arrival hold at this radius before each step, and before the filter
+        (``stapp_sb3.arrival.HeldActions``; assignment encoding only; 0: no hold)
     :param env_kwargs: keywords of ``mutapp_v0.parallel_env`` (validated there)
     """
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -184,6 +188,8 @@ def make_vec_env(
     par_env = ShieldedActions(env) if shield else env
     if encoding is not None:
         par_env = EncodedObservations(par_env, encoding)
+    if arrival_radius:
+        par_env = HeldActions(par_env, arrival_radius)
     stacked = supersuit.concat_vec_envs_v1(
         _AddressableMarkovVectorEnv(par_env), n_envs, num_cpus=num_cpus, base_class="stable_baselines3"
     )

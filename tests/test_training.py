@@ -242,6 +242,7 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),
+        ({"hold_in_training": True, "arrival_radius": 0}, "hold_in_training: there is no hold to train with"),
     ],
 )
 def test_config_errors_name_the_key(tmp_path, document, message):
