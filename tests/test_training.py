@@ -16,7 +16,7 @@ import pytest
 import yaml
 from stable_baselines3 import TD3
 
-from stapp_sb3 import mutapp_v0
+from stapp_sb3 import mutapp_v0, training
 from stapp_sb3.cli import main
 from stapp_sb3.config import config_from_dict
 from stapp_sb3.envs.encoding import AssignmentEncoding
@@ -90,6 +90,19 @@ def test_a_model_trained_behind_the_shield_flies_behind_it(tmp_path):
     policy = load_policy(f"matd3:{result.run_dir / 'best_model.zip'}", mutapp_v0.raw_env())
     assert isinstance(policy, SafetyFilter) and policy.policy.name.endswith("best_model.zip")
     assert result.eval_history and all(entry["cpbat"] == 0 for entry in result.eval_history)
+
+
+def test_hold_in_training_puts_the_hold_into_the_training_env(tmp_path, monkeypatch):
+    radii = []
+
+    def recording_make_vec_env(*args, **kwargs):
+        radii.append(args[5])  # make_vec_env(n_envs, num_cpus, seed, observation_encoding, shield, arrival_radius)
+        return make_vec_env(*args, **kwargs)
+
+    monkeypatch.setattr(training, "make_vec_env", recording_make_vec_env)
+    train(tiny_config(tmp_path / "held", hold_in_training=True, total_timesteps=200, eval_freq=0))
+    train(tiny_config(tmp_path / "free", total_timesteps=200, eval_freq=0))
+    assert radii == [0.07, 0.0]
 
 
 def test_default_logging_writes_tensorboard_events(tmp_path, capsys):
