@@ -24,8 +24,8 @@ import math
 from typing import Any
 
 import numpy as np
-from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from stapp_sb3.envs.action_rows import ActionRowsWrapper
 from stapp_sb3.envs.encoding import AssignmentEncoding
 
 
@@ -68,7 +68,7 @@ class ArrivalHold:
         return actions * np.minimum(1.0, room / np.maximum(length, 1e-12))[:, None].astype(np.float32)
 
 
-class HeldActions(BaseParallelWrapper):
+class HeldActions(ActionRowsWrapper):
     """A parallel env that caps every action dict by ``ArrivalHold.cap`` before the wrapped env steps, from the
     assignment-encoded observations it last returned, so that a policy trains with the hold it flies with
     (``stapp train --hold-in-training``). Wrap an ``EncodedObservations`` env of the assignment encoding (above the
@@ -79,19 +79,6 @@ class HeldActions(BaseParallelWrapper):
         if getattr(getattr(env, "encoding", None), "name", None) != AssignmentEncoding.name:
             raise ValueError("arrival_radius: the arrival hold in training needs the assignment observation encoding")
         self.hold = ArrivalHold.for_env(radius, env.unwrapped)
-        self._observations: dict[str, np.ndarray] = {}
 
-    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        self._observations, infos = self.env.reset(seed=seed, options=options)
-        return self._observations, infos
-
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        agents = self.env.agents
-        # Malformed action dicts go to the env uncapped, whose checks name the agent and what is wrong.
-        if all(agent in actions and np.shape(actions[agent]) == (2,) for agent in agents):
-            rows = np.stack([np.asarray(actions[agent], dtype=np.float32) for agent in agents])
-            if np.isfinite(rows).all():
-                encoded = np.stack([self._observations[agent] for agent in agents])
-                actions = dict(zip(agents, self.hold.cap(rows, encoded)))
-        self._observations, *rest = self.env.step(actions)
-        return (self._observations, *rest)  # type: ignore[return-value]
+    def change(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
+        return self.hold.cap(actions, observations)

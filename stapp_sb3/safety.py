@@ -29,8 +29,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from stapp_sb3.envs.action_rows import ActionRowsWrapper
 from stapp_sb3.policy import Policy
 
 SWEEPS = 10
@@ -194,7 +194,7 @@ class SafetyFilter:
         return (velocity / self.max_speed).astype(np.float32)
 
 
-class ShieldedActions(BaseParallelWrapper):
+class ShieldedActions(ActionRowsWrapper):
     """A parallel env that passes every action dict through ``SafetyFilter.filter`` before the wrapped env steps,
     from the observations the UAVs last received. Wrap the MUTAPP env itself (the filter reads its observation
     layout), under any observation encoding."""
@@ -202,20 +202,10 @@ class ShieldedActions(BaseParallelWrapper):
     def __init__(self, env: Any, margin: float = 0.01) -> None:
         super().__init__(env)
         self.shield = SafetyFilter.for_env(None, env.unwrapped, margin)
-        self._observations: dict[str, np.ndarray] = {}
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         self.shield.reset()
-        self._observations, infos = self.env.reset(seed=seed, options=options)
-        return self._observations, infos
+        return super().reset(seed=seed, options=options)
 
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        agents = self.env.agents
-        # Malformed action dicts go to the env unfiltered, whose checks name the agent and what is wrong.
-        if all(agent in actions and np.shape(actions[agent]) == (2,) for agent in agents):
-            rows = np.stack([np.asarray(actions[agent], dtype=np.float32) for agent in agents])
-            if np.isfinite(rows).all():
-                observations = np.stack([self._observations[agent] for agent in agents])
-                actions = dict(zip(agents, self.shield.filter(observations, rows)))
-        self._observations, *rest = self.env.step(actions)
-        return (self._observations, *rest)  # type: ignore[return-value]
+    def change(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
+        return self.shield.filter(observations, actions)
