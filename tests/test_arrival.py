@@ -27,6 +27,11 @@ class FullSpeedAtTarget:
         return (towards / np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-9)).astype(np.float32), None
 
 
+def held_env_n3d2() -> HeldActions:
+    env = mutapp_v0.parallel_env()
+    return HeldActions(EncodedObservations(env, AssignmentEncoding.for_env(env)), 0.07)
+
+
 def test_cap_stops_each_uav_at_the_radius_and_leaves_far_ones_alone():
     hold = ArrivalHold(0.07, target_radius=0.1, max_speed=1.0, dt=0.1)
     encoded = np.zeros((4, 25), np.float32)
@@ -71,9 +76,8 @@ def test_arrival_radius_of_shipped_policies_and_its_override():
 def test_held_env_executes_what_the_held_policy_would():
     env = mutapp_v0.parallel_env(n_uavs=5, n_threats=4)
     expected = run_episode(env, ModelPolicy.for_env(FullSpeedAtTarget(0.07), "held", env), seed=3)
-    encoding = AssignmentEncoding.for_env(env)
-    held_env = HeldActions(EncodedObservations(mutapp_v0.parallel_env(n_uavs=5, n_threats=4), encoding), 0.07)
-    parallel_api_test(HeldActions(EncodedObservations(mutapp_v0.parallel_env(), encoding_n3d2()), 0.07), 60)
+    held_env = HeldActions(EncodedObservations(env, AssignmentEncoding.for_env(env)), 0.07)
+    parallel_api_test(held_env_n3d2(), num_cycles=60)
     observations, _ = held_env.reset(seed=3)
     positions = [held_env.unwrapped.uav_positions.copy()]
     model = FullSpeedAtTarget()  # uncapped: the env's hold does the capping
@@ -86,14 +90,10 @@ def test_held_env_executes_what_the_held_policy_would():
     assert not np.allclose(free.agents[: len(expected.agents)], expected.agents[: len(free.agents)])
 
 
-def encoding_n3d2() -> AssignmentEncoding:
-    return AssignmentEncoding(3, 3, 2)
-
-
 def test_held_env_refuses_spec_observations_and_keeps_the_env_errors():
     with pytest.raises(ValueError, match="assignment observation encoding"):
         HeldActions(mutapp_v0.parallel_env(), 0.07)
-    env = HeldActions(EncodedObservations(mutapp_v0.parallel_env(), encoding_n3d2()), 0.07)
+    env = held_env_n3d2()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="uav_0"):
         env.step({"uav_0": np.array([np.nan, 0.0]), "uav_1": np.zeros(2), "uav_2": np.zeros(2)})
