@@ -506,7 +506,7 @@ def train(
         config.seed,
         config.observation_encoding,
         config.shield,
-        config.arrival_radius if config.hold_in_training else 0.0,
+        arrival_radius=config.arrival_radius if config.hold_in_training else 0.0,
         **config.env_kwargs,
     )
     if resume:

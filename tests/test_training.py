@@ -96,7 +96,7 @@ def test_hold_in_training_puts_the_hold_into_the_training_env(tmp_path, monkeypa
     radii = []
 
     def recording_make_vec_env(*args, **kwargs):
-        radii.append(args[5])  # make_vec_env(n_envs, num_cpus, seed, observation_encoding, shield, arrival_radius)
+        radii.append(kwargs["arrival_radius"])
         return make_vec_env(*args, **kwargs)
 
     monkeypatch.setattr(training, "make_vec_env", recording_make_vec_env)
