@@ -19,13 +19,15 @@ Updates/s are medians over the repeats. A ratio against a per-agent loop is the 
 seconds, which a ratio of two medians timed a minute apart carries and a pair shares.
 
 Settings: 8 sub-envs, batch 256 (rows for TD3, joint transitions for the multi-agent ones), one gradient step per
-vector step, 2 x 128 networks. Each row also gives the arithmetic of one update (matmul MFLOP, forward and backward,
-counted by ``torch.utils.flop_counter`` over two updates, so that a delayed actor step counts half): an update
-cannot run faster than its matmuls, so the loop's arithmetic over ours bounds the updates/s ratio where matmuls
+vector step, 2 x 128 networks (``--critic-net-arch`` sets every critic's hidden sizes, the actors' stay). Each row
+also gives the arithmetic of one update (matmul MFLOP, forward and backward, counted by
+``torch.utils.flop_counter`` over two updates, so that a delayed actor step counts half): an update cannot run
+faster than its matmuls, so the loop's arithmetic over ours bounds the updates/s ratio where matmuls
 dominate the time, and only the loop's per-module overhead takes the ratio above it.
 
     python benchmarks/train_throughput.py            # N = 3 and 5
     python benchmarks/train_throughput.py --quick    # fewer steps, for a smoke run
+    python benchmarks/train_throughput.py --n-uavs 5 --critic-net-arch 256 256    # wider critics
 """
 
 from __future__ import annotations
@@ -49,9 +51,9 @@ from stapp_sb3.maddpg.policies import FUSED_ADAM
 N_ENVS, BATCH, HIDDEN = 8, 256, [128, 128]
 
 
-def mlp(in_dim: int, out_dim: int, squash: bool) -> nn.Sequential:
+def mlp(in_dim: int, hidden: list[int], out_dim: int, squash: bool) -> nn.Sequential:
     layers: list[nn.Module] = []
-    for size in HIDDEN:
+    for size in hidden:
         layers += [nn.Linear(in_dim, size), nn.ReLU()]
         in_dim = size
     layers.append(nn.Linear(in_dim, out_dim))
@@ -77,15 +79,16 @@ class PerAgentLoop:
         gamma: float = 0.95,
         tau: float = 0.01,
         policy_gradient: str = "replayed",
+        critic_hidden: list[int] = HIDDEN,
     ) -> None:
         joint = n_agents * (obs_dim + 2)
         self.n_agents, self.gamma, self.tau = n_agents, gamma, tau
         self.policy_delay, self.noise, self.noise_clip = policy_delay, target_policy_noise, target_noise_clip
         self.policy_gradient = policy_gradient
-        self.actors = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
-        self.critics = [[mlp(joint, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
-        self.actor_targets = [mlp(obs_dim, 2, True) for _ in range(n_agents)]
-        self.critic_targets = [[mlp(joint, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
+        self.actors = [mlp(obs_dim, HIDDEN, 2, True) for _ in range(n_agents)]
+        self.critics = [[mlp(joint, critic_hidden, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
+        self.actor_targets = [mlp(obs_dim, HIDDEN, 2, True) for _ in range(n_agents)]
+        self.critic_targets = [[mlp(joint, critic_hidden, 1, False) for _ in range(n_critics)] for _ in range(n_agents)]
         self.pairs = list(zip(self.actors, self.actor_targets)) + [
             pair for online, target in zip(self.critics, self.critic_targets) for pair in zip(online, target)
         ]
@@ -147,7 +150,7 @@ EQ4 = " (eq. 4)"
 VARIANTS = (SEPARATE, SEPARATE_CRITICS, EQ4)
 
 
-def build(name: str, n_uavs: int):
+def build(name: str, n_uavs: int, critic_hidden: list[int]):
     env = make_vec_env(N_ENVS, seed=0, n_uavs=n_uavs, n_threats=2 if n_uavs == 3 else 4)
     common = dict(
         learning_starts=0,
@@ -157,7 +160,7 @@ def build(name: str, n_uavs: int):
         train_freq=1,
         gradient_steps=1,
         action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)),
-        policy_kwargs={"net_arch": HIDDEN},
+        policy_kwargs={"net_arch": HIDDEN if critic_hidden == HIDDEN else {"pi": HIDDEN, "qf": critic_hidden}},
         seed=0,
         device="cpu",
     )
@@ -219,14 +222,21 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short measurements")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (stapp train's default: 1)")
     parser.add_argument("--pairs", type=int, default=30, help="paired blocks of each ratio against a per-agent loop")
+    parser.add_argument(
+        "--critic-net-arch", type=int, nargs="+", default=HIDDEN, help="hidden layer sizes of every critic"
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     vector_steps, n_updates = (60, 60) if args.quick else (400, 300)
     if args.pairs < 1:
         parser.error(f"--pairs: expected an integer >= 1, got {args.pairs}")
+    if min(args.critic_net_arch) < 1:
+        parser.error(f"--critic-net-arch: expected sizes >= 1, got {args.critic_net_arch}")
+    critic_hidden = list(args.critic_net_arch)
     pairs = 4 if args.quick else args.pairs
     print(
-        f"torch {th.__version__}, {th.get_num_threads()} threads; {N_ENVS} sub-envs, batch {BATCH}, 2x128 nets;"
+        f"torch {th.__version__}, {th.get_num_threads()} threads; {N_ENVS} sub-envs, batch {BATCH},"
+        f" actors {' x '.join(map(str, HIDDEN))}, critics {' x '.join(map(str, critic_hidden))};"
         f" {args.repeats} interleaved repeats, medians; ratios to a loop: median (quartiles) of {pairs} paired"
         f" blocks of 10 updates"
     )
@@ -246,16 +256,15 @@ def main() -> None:
             "matd3" + SEPARATE_CRITICS,
             "matd3" + EQ4,
         )
-        models = {name: build(name, n_uavs) for name in names}
+        models = {name: build(name, n_uavs, critic_hidden) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
+        matd3_loop = dict(n_critics=2, policy_delay=2, target_policy_noise=0.2)
         loops = {
-            "per-agent loop (maddpg)": PerAgentLoop(n_uavs, obs_dim),
+            "per-agent loop (maddpg)": PerAgentLoop(n_uavs, obs_dim, critic_hidden=critic_hidden),
             "per-agent loop (matd3)": PerAgentLoop(
-                n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2, policy_gradient="joint"
+                n_uavs, obs_dim, **matd3_loop, policy_gradient="joint", critic_hidden=critic_hidden
             ),
-            f"per-agent loop (matd3{EQ4})": PerAgentLoop(
-                n_uavs, obs_dim, n_critics=2, policy_delay=2, target_policy_noise=0.2
-            ),
+            f"per-agent loop (matd3{EQ4})": PerAgentLoop(n_uavs, obs_dim, **matd3_loop, critic_hidden=critic_hidden),
         }
         buffer = models["maddpg"].replay_buffer
         updates = {name: (lambda m=model: m.train(1, BATCH)) for name, model in models.items()}

@@ -104,7 +104,10 @@ class TrainConfig:
         " algorithm's own, joint for matd3 and replayed for maddpg)",
         POLICY_GRADIENTS,
     )
-    net_arch: list[int] = option([128, 128], "hidden layer sizes of actors and critics")
+    net_arch: list[int] = option(
+        [128, 128], "hidden layer sizes of the actors, and of the critics unless critic_net_arch is set"
+    )
+    critic_net_arch: list[int] | None = option(None, "hidden layer sizes of the critics (None: net_arch)")
     share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
     share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
@@ -164,8 +167,10 @@ class TrainConfig:
         for name in ("exploration_noise", "target_policy_noise", "target_noise_clip"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
-        if not self.net_arch or min(self.net_arch) < 1:
-            raise ValueError(f"net_arch: expected positive layer sizes, got {self.net_arch}")
+        for name in ("net_arch", "critic_net_arch"):
+            sizes = getattr(self, name)
+            if sizes is not None and (not sizes or min(sizes) < 1):
+                raise ValueError(f"{name}: expected positive layer sizes, got {sizes}")
         if self.arrival_radius and self.observation_encoding != "assignment":
             raise ValueError(
                 "arrival_radius: the arrival hold reads each UAV's target from the assignment encoding; with "
@@ -224,6 +229,13 @@ RESUMABLE = (
 )
 
 
+def policy_net_arch(config: TrainConfig) -> list[int] | dict[str, list[int]]:
+    """``net_arch`` of the policy: one list for actors and critics, or SB3's ``{"pi": ..., "qf": ...}``."""
+    if config.critic_net_arch is None:
+        return list(config.net_arch)
+    return {"pi": list(config.net_arch), "qf": list(config.critic_net_arch)}
+
+
 def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
     """The keyword arguments of ``config.algo``'s constructor, every hyperparameter explicit."""
     common: dict[str, Any] = dict(
@@ -236,7 +248,7 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         train_freq=(config.train_freq, "step"),
         gradient_steps=config.gradient_steps,
         action_noise=NormalActionNoise(np.zeros(2), config.exploration_noise * np.ones(2)),
-        policy_kwargs={"net_arch": list(config.net_arch)},
+        policy_kwargs={"net_arch": policy_net_arch(config)},
         verbose=config.verbose,
         seed=config.seed,
         device=config.device,

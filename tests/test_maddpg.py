@@ -334,3 +334,37 @@ def test_row_noise_draws_what_sb3s_vectorized_noise_draws():
 def test_net_arch_needs_hidden_layers(net_arch):
     with pytest.raises(ValueError, match=r"net_arch: expected one or more hidden layer sizes >= 1"):
         MADDPG("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": net_arch}))
+
+
+@pytest.mark.parametrize("algorithm", [MADDPG, MATD3, TD3])
+def test_net_arch_sets_actor_and_critic_widths_apart_as_sb3s_td3_does(tmp_path, algorithm):
+    env = small_env()
+    widths = {"pi": [16, 16], "qf": [24, 8]}
+    model = algorithm("MlpPolicy", env, **dict(SMALL, policy_kwargs={"net_arch": widths})).learn(100)
+    actor_weights = [p for name, p in model.actor.named_parameters() if "weight" in name]
+    critic_weights = [p for name, p in model.critic.named_parameters() if "weight" in name]
+    # a weight's last two axes are (in, out) in our stacked MLPs and (out, in) in SB3's nn.Linear
+    sizes = (lambda p: p.shape[-1]) if algorithm in (MADDPG, MATD3) else (lambda p: p.shape[0])
+    assert [sizes(p) for p in actor_weights] == [16, 16, 2]
+    assert [sizes(p) for p in critic_weights][:2] == [24, 8]
+    model.save(tmp_path / "model.zip")
+    loaded = algorithm.load(tmp_path / "model.zip", env=env)
+    assert loaded.policy_kwargs["net_arch"] == widths
+    observations = env.reset()
+    np.testing.assert_array_equal(
+        model.predict(observations, deterministic=True)[0], loaded.predict(observations, deterministic=True)[0]
+    )
+
+
+@pytest.mark.parametrize(
+    ("net_arch", "message"),
+    [
+        ({"pi": [16]}, r"net_arch: expected a dict with the keys 'pi' and 'qf'"),
+        ({"pi": [16], "qf": [16], "vf": [16]}, r"net_arch: expected a dict with the keys 'pi' and 'qf'"),
+        ({"pi": [16], "qf": []}, r"net_arch\['qf'\]: expected one or more hidden layer sizes >= 1, got \[\]"),
+        ({"pi": [0], "qf": [16]}, r"net_arch\['pi'\]: expected one or more hidden layer sizes >= 1, got \[0\]"),
+    ],
+)
+def test_net_arch_dict_errors_name_the_key(net_arch, message):
+    with pytest.raises(ValueError, match=message):
+        MATD3("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": net_arch}))

@@ -239,6 +239,14 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
     assert (used.algo, used.sigma, used.total_timesteps, used.net_arch) == ("ddpg", 0.3, 240, [8, 8])
 
 
+@pytest.mark.parametrize("algo", ["td3", "matd3"])
+def test_critic_net_arch_widens_only_the_critics(algo):
+    config = training.TrainConfig(algo=algo, net_arch=[8, 8], critic_net_arch=[12])
+    assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": {"pi": [8, 8], "qf": [12]}}
+    plain = replace(config, critic_net_arch=None)
+    assert training.algorithm_keywords(plain)["policy_kwargs"] == {"net_arch": [8, 8]}
+
+
 @pytest.mark.parametrize(
     ("document", "message"),
     [
@@ -247,6 +255,7 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
         ({"n_envs": 2.5}, "n_envs: expected an integer"),
         ({"algo": "ppo"}, "algo: expected one of"),
         ({"net_arch": 64}, "net_arch: expected a list"),
+        ({"critic_net_arch": [256, 0]}, r"critic_net_arch: expected positive layer sizes, got \[256, 0\]"),
         ({"gamma": 1.5}, r"gamma: expected a number in \(0, 1\]"),
         ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
         ({"policy_gradient": "joint", "algo": "ddpg"}, "policy_gradient: ddpg has no centralized critics"),

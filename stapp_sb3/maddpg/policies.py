@@ -280,7 +280,8 @@ class MADDPGPolicy(BasePolicy):
     :param action_space: one agent's action space (Box in [-1, 1])
     :param lr_schedule: actor learning rate schedule
     :param n_agents: agents per sub-env
-    :param net_arch: hidden layer sizes of actors and critics
+    :param net_arch: hidden layer sizes of actors and critics, or, as SB3's TD3 takes it,
+        ``{"pi": actor sizes, "qf": critic sizes}``
     :param activation_fn: activation between hidden layers
     :param share_actor: one actor with an agent-index input (else one per agent)
     :param share_critic: one critic with an agent-index input (else one per agent)
@@ -300,7 +301,7 @@ class MADDPGPolicy(BasePolicy):
         action_space: spaces.Box,
         lr_schedule: Schedule,
         n_agents: int = 1,
-        net_arch: list[int] | None = None,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         share_actor: bool = True,
         share_critic: bool = True,
@@ -323,18 +324,28 @@ class MADDPGPolicy(BasePolicy):
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise ValueError(f"action_space: MADDPG needs a flat Box, got {action_space}")
         self.n_agents = n_agents
-        self.net_arch = list(net_arch) if net_arch is not None else [128, 128]
-        if not self.net_arch or any(not isinstance(size, int) or size < 1 for size in self.net_arch):
-            # eq. 4's first-layer correction and the shared actor's index block need a hidden layer
-            raise ValueError(f"net_arch: expected one or more hidden layer sizes >= 1, got {net_arch!r}")
+        if isinstance(net_arch, dict):  # SB3's TD3 form
+            if set(net_arch) != {"pi", "qf"}:
+                raise ValueError(f"net_arch: expected a dict with the keys 'pi' and 'qf', got {net_arch!r}")
+            actor_arch, critic_arch = list(net_arch["pi"]), list(net_arch["qf"])
+            self.net_arch: list[int] | dict[str, list[int]] = {"pi": actor_arch, "qf": critic_arch}
+            names = ("net_arch['pi']", "net_arch['qf']")
+        else:
+            actor_arch = critic_arch = list(net_arch) if net_arch is not None else [128, 128]
+            self.net_arch = actor_arch
+            names = ("net_arch", "net_arch")
+        for name, arch in zip(names, (actor_arch, critic_arch)):
+            if not arch or any(not isinstance(size, int) or size < 1 for size in arch):
+                # eq. 4's first-layer correction and the shared actor's index block need a hidden layer
+                raise ValueError(f"{name}: expected one or more hidden layer sizes >= 1, got {arch!r}")
         self.activation_fn = activation_fn
         self.share_actor = share_actor
         self.share_critic = share_critic
         self.n_critics = n_critics
         self.critic_lr_schedule = critic_lr_schedule
         obs_dim, action_dim = observation_space.shape[0], action_space.shape[0]
-        actor_args = (n_agents, obs_dim, action_dim, self.net_arch, activation_fn, share_actor)
-        critic_args = (n_agents, obs_dim, action_dim, self.net_arch, activation_fn, share_critic, n_critics)
+        actor_args = (n_agents, obs_dim, action_dim, actor_arch, activation_fn, share_actor)
+        critic_args = (n_agents, obs_dim, action_dim, critic_arch, activation_fn, share_critic, n_critics)
         self.actor = MultiAgentActor(*actor_args)
         self.actor_target = MultiAgentActor(*actor_args)
         self.actor_target.load_state_dict(self.actor.state_dict())
