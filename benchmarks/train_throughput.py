@@ -8,7 +8,8 @@ Compares, in one process with interleaved repeats (medians reported):
 - the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
   for MATD3) per UAV, stacked; and MATD3 with ``share_critic=False`` only ("separate critics": the shared actor,
   a critic pair per UAV);
-- MATD3 with eq. 4's policy gradient (``policy_gradient="replayed"``);
+- MATD3 with eq. 4's policy gradient (``policy_gradient="replayed"``), and MATD3 with ``critic_inputs="nearest"``
+  (critic i reads o_i, a_i and the 3 nearest UAVs' actions, one network for every UAV's row);
 - per-agent-loop MADDPG and MATD3 written here: the losses and update of eqs. 3-4 with one actor and one (or two)
   critic modules per agent and a Python loop over agents, the way MADDPG is usually written (Lowe et al.'s model:
   the same model as "separate networks"): MADDPG's and MATD3's (eq. 4), and MATD3's with the joint policy
@@ -147,7 +148,8 @@ class PerAgentLoop:
 SEPARATE = " (separate networks)"
 SEPARATE_CRITICS = " (separate critics)"
 EQ4 = " (eq. 4)"
-VARIANTS = (SEPARATE, SEPARATE_CRITICS, EQ4)
+NEAREST = " (nearest critic)"
+VARIANTS = (SEPARATE, SEPARATE_CRITICS, EQ4, NEAREST)
 
 
 def build(name: str, n_uavs: int, critic_hidden: list[int]):
@@ -174,6 +176,8 @@ def build(name: str, n_uavs: int, critic_hidden: list[int]):
         common.update(share_critic=False)
     if name.endswith(EQ4):
         common.update(policy_gradient="replayed")
+    if name.endswith(NEAREST):
+        common.update(critic_inputs="nearest")
     model = algorithm("MlpPolicy", env, **common)
     model.learn(env.num_envs * 300)  # fill the buffer, warm up
     model.set_logger(configure(None, [""]))
@@ -255,6 +259,7 @@ def main() -> None:
             "maddpg" + SEPARATE,
             "matd3" + SEPARATE_CRITICS,
             "matd3" + EQ4,
+            "matd3" + NEAREST,
         )
         models = {name: build(name, n_uavs, critic_hidden) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]

@@ -34,6 +34,7 @@ from stapp_sb3.envs.encoding import ENCODINGS
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios, write_json_atomic
 from stapp_sb3.maddpg.maddpg import POLICY_GRADIENTS
+from stapp_sb3.maddpg.policies import CRITICS
 from stapp_sb3.vec import make_vec_env
 from stapp_sb3.version import __version__
 
@@ -110,6 +111,12 @@ class TrainConfig:
     critic_net_arch: list[int] | None = option(None, "hidden layer sizes of the critics (None: net_arch)")
     share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
     share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
+    critic_inputs: str = option(
+        "joint",
+        "what critic i reads: every UAV's observation and action (joint), or o_i, a_i and the actions of the 3 UAVs"
+        " nearest to i (nearest, one function for every UAV like TD3's critic) (maddpg/matd3)",
+        tuple(CRITICS),
+    )
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
     torch_threads: int = option(
         1, "torch CPU threads (0: torch's default, one per core, which makes runs sharing few cores contend)"
@@ -162,6 +169,8 @@ class TrainConfig:
             raise ValueError(f"critic_learning_rate: expected a number in (0, 1], got {self.critic_learning_rate}")
         if self.critic_learning_rate is not None and self.algo in ("td3", "ddpg"):
             raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
+        if self.critic_inputs != "joint" and self.algo in ("td3", "ddpg"):
+            raise ValueError(f"critic_inputs: {self.algo}'s critic reads one UAV's row; only 'joint' applies")
         if self.policy_gradient not in (None, "replayed") and self.algo in ("td3", "ddpg"):
             raise ValueError(f"policy_gradient: {self.algo} has no centralized critics; only 'replayed' applies")
         for name in ("exploration_noise", "target_policy_noise", "target_noise_clip"):
@@ -262,6 +271,7 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         critic_learning_rate=config.critic_learning_rate,
         share_actor=config.share_actor,
         share_critic=config.share_critic,
+        critic_inputs=config.critic_inputs,
     )
     if config.policy_gradient is not None:  # None: the algorithm's own default (a resumed run keeps its own)
         multi_agent.update(policy_gradient=config.policy_gradient)

@@ -32,9 +32,17 @@ def test_run(algorithm):
     assert actions.shape == (env.num_envs, 2) and np.abs(actions).max() <= 1.0
 
 
+@pytest.mark.parametrize("critic_inputs", ["joint", "nearest"])
 @pytest.mark.parametrize(("share_actor", "share_critic"), [(True, True), (False, False), (True, False), (False, True)])
-def test_run_every_sharing_variant(share_actor, share_critic):
-    model = MATD3("MlpPolicy", small_env(n_uavs=2), share_actor=share_actor, share_critic=share_critic, **SMALL)
+def test_run_every_sharing_variant(share_actor, share_critic, critic_inputs):
+    model = MATD3(
+        "MlpPolicy",
+        small_env(n_uavs=2),
+        share_actor=share_actor,
+        share_critic=share_critic,
+        critic_inputs=critic_inputs,
+        **SMALL,
+    )
     model.learn(200)
     assert model._n_updates > 0
 
@@ -92,6 +100,40 @@ def test_critic_of_uav_i_depends_on_every_uav(share):
 
 
 @pytest.mark.parametrize("share", [True, False])
+def test_nearest_critic_of_uav_i_reads_o_i_and_the_actions_of_the_3_nearest(share):
+    model = MATD3("MlpPolicy", small_env(n_uavs=5), share_critic=share, critic_inputs="nearest", **SMALL)
+    observations = th.randn(1, 5, model.observation_space.shape[0], requires_grad=True)
+    positions = th.tensor([[0.0, 0.0], [0.1, 0.0], [0.3, 0.0], [0.6, 0.0], [1.0, 0.0]])
+    with th.no_grad():
+        observations[0, :, 2:4] = positions  # own positions: UAV 0's nearest are 1, 2, 3, in that order
+    actions = th.rand(1, 5, 2, requires_grad=True)
+    q_values = model.critic(observations, actions)  # (2, 1, 5)
+    distances = th.cdist(positions, positions).fill_diagonal_(th.inf)
+    for i in range(5):
+        nearest = set(distances[i].argsort()[:3].tolist())
+        reads_action = (gradient_norm(q_values[:, 0, i].sum(), actions) > 0).tolist()
+        assert reads_action == [j == i or j in nearest for j in range(5)]
+        reads_observation = (gradient_norm(q_values[:, 0, i].sum(), observations) > 0).tolist()
+        assert reads_observation == [j == i for j in range(5)]
+    # the neighbours' actions go in nearest first: swapping two neighbours' actions changes Q_0
+    swapped = actions.detach().clone()
+    swapped[0, [1, 3]] = swapped[0, [3, 1]]
+    assert not th.allclose(model.critic(observations, swapped)[:, 0, 0], q_values[:, 0, 0])
+
+
+def test_nearest_critic_orders_neighbours_as_the_assignment_encoding_does():
+    env = make_vec_env(n_envs=4, seed=3, observation_encoding="assignment", n_uavs=5, max_steps=10)
+    model = MATD3("MlpPolicy", env, critic_inputs="nearest", **SMALL)
+    rows = env.reset()
+    joint = th.as_tensor(rows).reshape(4, 5, -1)  # (sub-env, UAV, encoding)
+    nearest = model.critic.nearest(joint)  # (4, 5, 3)
+    positions = joint[..., 2:4]
+    for m in range(3):  # the encoding's m-th nearest other UAV, relative to me, in columns 7 + 3m, 8 + 3m
+        neighbour = positions.gather(1, nearest[..., m : m + 1].expand(-1, -1, 2))
+        th.testing.assert_close(joint[..., 7 + 3 * m : 9 + 3 * m], neighbour - positions, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("share", [True, False])
 def test_actor_of_uav_i_sees_only_its_own_observation(share):
     model = MADDPG("MlpPolicy", small_env(), share_actor=share, share_critic=share, **SMALL)
     observations = th.randn(4, 3, model.observation_space.shape[0], requires_grad=True)
@@ -101,10 +143,11 @@ def test_actor_of_uav_i_sees_only_its_own_observation(share):
         assert dependence[i] > 0 and th.all(dependence[np.arange(3) != i] == 0)
 
 
+@pytest.mark.parametrize("critic_inputs", ["joint", "nearest"])
 @pytest.mark.parametrize("share_critic", [True, False])
 @pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
-def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic):
-    model = algorithm("MlpPolicy", small_env(), share_critic=share_critic, **SMALL)
+def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic, critic_inputs):
+    model = algorithm("MlpPolicy", small_env(), share_critic=share_critic, critic_inputs=critic_inputs, **SMALL)
     observations, stored = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2)
     own = th.rand(5, 3, 2, requires_grad=True)
     expected = th.stack(
@@ -122,15 +165,22 @@ def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic):
     th.testing.assert_close(gradient, expected_gradient)
 
 
+@pytest.mark.parametrize("critic_inputs", ["joint", "nearest"])
 @pytest.mark.parametrize("share", [True, False])
 @pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
-def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_actor(algorithm, share):
+def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_actor(algorithm, share, critic_inputs):
     env = small_env()
     observations, stored = th.randn(5, 3, env.observation_space.shape[0]), th.rand(5, 3, 2)
     reached = {}
     for policy_gradient in ("replayed", "current", "joint"):
         model = algorithm(
-            "MlpPolicy", env, share_actor=share, share_critic=share, policy_gradient=policy_gradient, **SMALL
+            "MlpPolicy",
+            env,
+            share_actor=share,
+            share_critic=share,
+            policy_gradient=policy_gradient,
+            critic_inputs=critic_inputs,
+            **SMALL,
         )
         policy_actions = model.actor(observations).detach().requires_grad_()
         # The actors' output as a leaf, to see which of it Q_i reaches
@@ -155,10 +205,17 @@ def test_policy_gradient_defaults_train_and_a_saved_choice_loads(tmp_path):
     model = MATD3("MlpPolicy", env, **SMALL).learn(200)
     assert model.policy_gradient == "joint" and model._n_updates > 0
     # A choice other than the class's default survives save/load (load builds the model with the defaults first)
-    MATD3("MlpPolicy", env, policy_gradient="replayed", **SMALL).save(tmp_path / "model.zip")
-    assert MATD3.load(tmp_path / "model.zip").policy_gradient == "replayed"
+    MATD3("MlpPolicy", env, policy_gradient="replayed", critic_inputs="nearest", **SMALL).save(tmp_path / "model.zip")
+    loaded = MATD3.load(tmp_path / "model.zip")
+    assert (loaded.policy_gradient, loaded.critic_inputs, type(loaded.critic).__name__) == (
+        "replayed",
+        "nearest",
+        "NearestCritic",
+    )
     with pytest.raises(ValueError, match=r"policy_gradient: expected one of \('replayed', 'current', 'joint'\)"):
         MADDPG("MlpPolicy", env, policy_gradient="team")
+    with pytest.raises(ValueError, match=r"critic_inputs: expected one of \['joint', 'nearest'\], got 'all'"):
+        MADDPG("MlpPolicy", env, critic_inputs="all")
 
 
 def test_zero_gradient_steps_change_nothing_and_warn_nothing():

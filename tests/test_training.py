@@ -247,6 +247,12 @@ def test_critic_net_arch_widens_only_the_critics(algo):
     assert training.algorithm_keywords(plain)["policy_kwargs"] == {"net_arch": [8, 8]}
 
 
+def test_critic_inputs_reach_the_multi_agent_algorithms():
+    config = training.TrainConfig(algo="matd3", critic_inputs="nearest")
+    assert training.algorithm_keywords(config)["critic_inputs"] == "nearest"
+    assert "critic_inputs" not in training.algorithm_keywords(replace(config, algo="td3", critic_inputs="joint"))
+
+
 @pytest.mark.parametrize(
     ("document", "message"),
     [
@@ -260,6 +266,8 @@ def test_critic_net_arch_widens_only_the_critics(algo):
         ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
         ({"policy_gradient": "joint", "algo": "ddpg"}, "policy_gradient: ddpg has no centralized critics"),
         ({"policy_gradient": "team"}, "policy_gradient: expected one of"),
+        ({"critic_inputs": "nearest", "algo": "td3"}, "critic_inputs: td3's critic reads one UAV's row"),
+        ({"critic_inputs": "all"}, "critic_inputs: expected one of"),
         ({"n_uavs": 0}, "n_uavs"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),

@@ -17,7 +17,15 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from torch.nn import functional as F
 
 from stapp_sb3.maddpg.buffers import JointReplayBuffer
-from stapp_sb3.maddpg.policies import CentralizedCritic, MADDPGPolicy, MlpPolicy, MultiAgentActor, optimizer_step
+from stapp_sb3.maddpg.policies import (
+    CRITICS,
+    CentralizedCritic,
+    MADDPGPolicy,
+    MlpPolicy,
+    MultiAgentActor,
+    NearestCritic,
+    optimizer_step,
+)
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
 
@@ -46,6 +54,9 @@ class MADDPG(OffPolicyAlgorithm):
     :param share_actor: one actor for all agents, with a one-hot agent-index input
     :param share_critic: one critic for all agents, with a one-hot agent-index input
     :param n_critics: critics per agent; MATD3 takes the minimum of 2 in the target
+    :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.); "nearest",
+        o_i, a_i and the actions of the 3 agents nearest to i, one function for every agent like parameter-shared
+        TD3's critic (``NearestCritic``)
     :param policy_delay: critic updates per actor and target update (MATD3: 2)
     :param target_policy_noise: std of the noise added to target actions (MATD3's smoothing; 0: none)
     :param target_noise_clip: clip of that noise
@@ -68,8 +79,8 @@ class MADDPG(OffPolicyAlgorithm):
     policy: MADDPGPolicy
     actor: MultiAgentActor
     actor_target: MultiAgentActor
-    critic: CentralizedCritic
-    critic_target: CentralizedCritic
+    critic: CentralizedCritic | NearestCritic
+    critic_target: CentralizedCritic | NearestCritic
 
     def __init__(
         self,
@@ -88,6 +99,7 @@ class MADDPG(OffPolicyAlgorithm):
         share_actor: bool = True,
         share_critic: bool = True,
         n_critics: int = 1,
+        critic_inputs: str = "joint",
         policy_delay: int = 1,
         target_policy_noise: float = 0.0,
         target_noise_clip: float = 0.0,
@@ -131,6 +143,8 @@ class MADDPG(OffPolicyAlgorithm):
         for name, value in (("n_critics", n_critics), ("policy_delay", policy_delay)):
             if value < 1:
                 raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+        if critic_inputs not in CRITICS:
+            raise ValueError(f"critic_inputs: expected one of {list(CRITICS)}, got {critic_inputs!r}")
         if policy_gradient not in POLICY_GRADIENTS:
             raise ValueError(f"policy_gradient: expected one of {POLICY_GRADIENTS}, got {policy_gradient!r}")
         self.n_agents = n_agents or 1
@@ -138,6 +152,7 @@ class MADDPG(OffPolicyAlgorithm):
         self.share_actor = share_actor
         self.share_critic = share_critic
         self.n_critics = n_critics
+        self.critic_inputs = critic_inputs
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
@@ -157,6 +172,7 @@ class MADDPG(OffPolicyAlgorithm):
             share_actor=self.share_actor,
             share_critic=self.share_critic,
             n_critics=self.n_critics,
+            critic_inputs=self.critic_inputs,
             critic_lr_schedule=self.critic_lr_schedule,
         )
         super()._setup_model()
@@ -313,6 +329,7 @@ class MATD3(MADDPG):
         share_actor: bool = True,
         share_critic: bool = True,
         n_critics: int = 2,
+        critic_inputs: str = "joint",
         policy_delay: int = 2,
         target_policy_noise: float = 0.2,
         target_noise_clip: float = 0.5,
@@ -342,6 +359,7 @@ class MATD3(MADDPG):
             share_actor,
             share_critic,
             n_critics,
+            critic_inputs,
             policy_delay,
             target_policy_noise,
             target_noise_clip,

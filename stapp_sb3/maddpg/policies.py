@@ -270,6 +270,81 @@ class CentralizedCritic(nn.Module):
         return self.net(hidden, members, start=1)[..., 0].transpose(0, 1)
 
 
+class NearestCritic(nn.Module):
+    """Critics Q_i(o_i, a_i, a of the k UAVs nearest to i, nearest first), ``n_critics`` per agent.
+
+    Centralized, since critic i reads other UAVs' actions, and egocentric like parameter-shared TD3's critic
+    Q(o_i, a_i): shared, it is one function applied to every agent's row, so each joint sample trains it N times.
+    The neighbours are ordered by distance from the positions in observation columns 2-3 (own position, in the
+    spec's observations and in the assignment encoding), which is the order in which the assignment encoding lists
+    the nearest other UAVs. Separate: N networks, network i fed agent i's rows. Same interface as
+    ``CentralizedCritic``: observations (batch, N, obs_dim), actions (batch, N, action_dim) -> (n_critics, batch, N).
+    """
+
+    optimizer: th.optim.Optimizer
+    POSITION_COLUMNS = slice(2, 4)
+
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        action_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        shared: bool,
+        n_critics: int,
+        n_nearest: int = 3,
+    ) -> None:
+        super().__init__()
+        self.n_agents = n_agents
+        self.n_critics = n_critics
+        self.shared = shared
+        self.n_nearest = min(n_nearest, n_agents - 1)
+        in_dim = obs_dim + (1 + self.n_nearest) * action_dim
+        self.net = StackedMLP(n_critics if shared else n_critics * n_agents, in_dim, net_arch, 1, activation_fn, False)
+
+    def nearest(self, observations: th.Tensor) -> th.Tensor:
+        """(batch, N, k) indices of each agent's k nearest other agents, nearest first."""
+        positions = observations[..., self.POSITION_COLUMNS]
+        distances = th.cdist(positions, positions)  # (batch, N, N)
+        distances.diagonal(dim1=1, dim2=2).fill_(math.inf)  # not one's own neighbour
+        return distances.topk(self.n_nearest, dim=-1, largest=False).indices
+
+    def rows(self, observations: th.Tensor, own_actions: th.Tensor, other_actions: th.Tensor) -> th.Tensor:
+        """Each agent's input (batch, N, in): o_i, own_i, then other_actions of its nearest agents."""
+        batch, n, action_dim = other_actions.shape
+        index = self.nearest(observations).reshape(batch, n * self.n_nearest, 1).expand(-1, -1, action_dim)
+        neighbours = other_actions.gather(1, index).reshape(batch, n, self.n_nearest * action_dim)
+        return th.cat([observations, own_actions, neighbours], dim=-1)
+
+    def q_values(self, rows: th.Tensor, first_critic_only: bool) -> th.Tensor:
+        """(n_used, batch, N) from rows (batch, N, in); members are critic-major, as in ``CentralizedCritic``."""
+        batch, n = rows.shape[:2]
+        n_used = 1 if first_critic_only else self.n_critics
+        per_critic = 1 if self.shared else n
+        members = slice(0, per_critic) if first_critic_only else slice(None)
+        if self.shared:
+            # every agent's row through the one network: (n_used, batch * N, in) -> (n_used, batch, N)
+            flat = rows.reshape(1, batch * n, -1).expand(n_used, -1, -1)
+            return self.net(flat, members).reshape(n_used, batch, n)
+        # member c * N + i sees agent i's rows: (n_used * N, batch, in) -> (n_used, batch, N)
+        per_agent = rows.transpose(0, 1).unsqueeze(0).expand(n_used, -1, -1, -1).reshape(n_used * n, batch, -1)
+        return self.net(per_agent, members).reshape(n_used, n, batch).transpose(1, 2)
+
+    def forward(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
+        """(n_critics, batch, N), or (1, batch, N) with ``first_critic_only`` (the critic an actor ascends)."""
+        return self.q_values(self.rows(observations, actions, actions), first_critic_only)
+
+    def q_with_own_actions(
+        self, observations: th.Tensor, stored_actions: th.Tensor, own_actions: th.Tensor
+    ) -> th.Tensor:
+        """First critic's Q_i(o_i, own_i, the neighbours' stored actions) for every agent i (eq. 4), (batch, N)."""
+        return self.q_values(self.rows(observations, own_actions, stored_actions), True)[0]
+
+
+CRITICS = {"joint": CentralizedCritic, "nearest": NearestCritic}
+
+
 class MADDPGPolicy(BasePolicy):
     """Actors, centralized critics and their targets, for agents whose observations arrive as VecEnv rows.
 
@@ -286,6 +361,8 @@ class MADDPGPolicy(BasePolicy):
     :param share_actor: one actor with an agent-index input (else one per agent)
     :param share_critic: one critic with an agent-index input (else one per agent)
     :param n_critics: critics per agent (2 for MATD3's clipped double Q)
+    :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.);
+        "nearest", o_i, a_i and the actions of the 3 agents nearest to i (``NearestCritic``)
     :param critic_lr_schedule: critic learning rate schedule (None: ``lr_schedule``)
     :param optimizer_class: optimizer of actors and critics
     :param optimizer_kwargs: its extra keyword arguments (None: ``fused=True`` for Adam where torch has it, one
@@ -293,7 +370,7 @@ class MADDPGPolicy(BasePolicy):
     """
 
     actor: MultiAgentActor
-    critic: CentralizedCritic
+    critic: CentralizedCritic | NearestCritic
 
     def __init__(
         self,
@@ -306,6 +383,7 @@ class MADDPGPolicy(BasePolicy):
         share_actor: bool = True,
         share_critic: bool = True,
         n_critics: int = 1,
+        critic_inputs: str = "joint",
         critic_lr_schedule: Schedule | None = None,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
@@ -324,6 +402,9 @@ class MADDPGPolicy(BasePolicy):
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise ValueError(f"action_space: MADDPG needs a flat Box, got {action_space}")
         self.n_agents = n_agents
+        if critic_inputs not in CRITICS:
+            raise ValueError(f"critic_inputs: expected one of {list(CRITICS)}, got {critic_inputs!r}")
+        self.critic_inputs = critic_inputs
         if isinstance(net_arch, dict):  # SB3's TD3 form
             if set(net_arch) != {"pi", "qf"}:
                 raise ValueError(f"net_arch: expected a dict with the keys 'pi' and 'qf', got {net_arch!r}")
@@ -349,8 +430,8 @@ class MADDPGPolicy(BasePolicy):
         self.actor = MultiAgentActor(*actor_args)
         self.actor_target = MultiAgentActor(*actor_args)
         self.actor_target.load_state_dict(self.actor.state_dict())
-        self.critic = CentralizedCritic(*critic_args)
-        self.critic_target = CentralizedCritic(*critic_args)
+        self.critic = CRITICS[critic_inputs](*critic_args)
+        self.critic_target = CRITICS[critic_inputs](*critic_args)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.actor_target.requires_grad_(False)
         self.critic_target.requires_grad_(False)
@@ -371,6 +452,7 @@ class MADDPGPolicy(BasePolicy):
             share_actor=self.share_actor,
             share_critic=self.share_critic,
             n_critics=self.n_critics,
+            critic_inputs=self.critic_inputs,
             critic_lr_schedule=self.critic_lr_schedule,
             lr_schedule=self._dummy_schedule,
             optimizer_class=self.optimizer_class,
