@@ -18,7 +18,6 @@ from torch.nn import functional as F
 
 from stapp_sb3.maddpg.buffers import JointReplayBuffer
 from stapp_sb3.maddpg.policies import (
-    CRITICS,
     CentralizedCritic,
     MADDPGPolicy,
     MlpPolicy,
@@ -56,7 +55,8 @@ class MADDPG(OffPolicyAlgorithm):
     :param n_critics: critics per agent; MATD3 takes the minimum of 2 in the target
     :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.); "nearest",
         o_i, a_i and the actions of the 3 agents nearest to i, one function for every agent like parameter-shared
-        TD3's critic (``NearestCritic``)
+        TD3's critic (``NearestCritic``; train it with ``policy_gradient`` "replayed" or "current": at N = 3 it did
+        not learn with "joint", ``docs/results/learning_n3d2_nearest.md``)
     :param policy_delay: critic updates per actor and target update (MATD3: 2)
     :param target_policy_noise: std of the noise added to target actions (MATD3's smoothing; 0: none)
     :param target_noise_clip: clip of that noise
@@ -143,8 +143,6 @@ class MADDPG(OffPolicyAlgorithm):
         for name, value in (("n_critics", n_critics), ("policy_delay", policy_delay)):
             if value < 1:
                 raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
-        if critic_inputs not in CRITICS:
-            raise ValueError(f"critic_inputs: expected one of {list(CRITICS)}, got {critic_inputs!r}")
         if policy_gradient not in POLICY_GRADIENTS:
             raise ValueError(f"policy_gradient: expected one of {POLICY_GRADIENTS}, got {policy_gradient!r}")
         self.n_agents = n_agents or 1

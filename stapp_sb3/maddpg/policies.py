@@ -305,7 +305,7 @@ class NearestCritic(nn.Module):
 
     def nearest(self, observations: th.Tensor) -> th.Tensor:
         """(batch, N, k) indices of each agent's k nearest other agents, nearest first."""
-        positions = observations[..., self.POSITION_COLUMNS]
+        positions = observations[..., self.POSITION_COLUMNS].detach()  # the order carries no gradient
         distances = th.cdist(positions, positions)  # (batch, N, N)
         distances.diagonal(dim1=1, dim2=2).fill_(math.inf)  # not one's own neighbour
         return distances.topk(self.n_nearest, dim=-1, largest=False).indices
