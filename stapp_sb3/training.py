@@ -114,8 +114,8 @@ class TrainConfig:
     critic_inputs: str = option(
         "joint",
         "what critic i reads: every UAV's observation and action (joint), or o_i, a_i and the actions of the 3 UAVs"
-        " nearest to i (nearest, one function for every UAV like TD3's critic; with policy_gradient replayed or"
-        " current, it did not learn with joint) (maddpg/matd3)",
+        " nearest to i (nearest, one function for every UAV like TD3's critic; train it with policy_gradient replayed"
+        " or current: it did not learn with joint) (maddpg/matd3)",
         tuple(CRITICS),
     )
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
