@@ -133,14 +133,34 @@ def test_nearest_critic_orders_neighbours_as_the_assignment_encoding_does():
         th.testing.assert_close(joint[..., 7 + 3 * m : 9 + 3 * m], neighbour - positions, atol=1e-5, rtol=0)
 
 
-@pytest.mark.parametrize("share", [True, False])
-def test_actor_of_uav_i_sees_only_its_own_observation(share):
-    model = MADDPG("MlpPolicy", small_env(), share_actor=share, share_critic=share, **SMALL)
+@pytest.mark.parametrize(("share", "agent_index"), [(True, True), (True, False), (False, True)])
+def test_actor_of_uav_i_sees_only_its_own_observation(share, agent_index):
+    kwargs = dict(SMALL, policy_kwargs={"net_arch": [16, 16], "actor_agent_index": agent_index})
+    model = MADDPG("MlpPolicy", small_env(), share_actor=share, share_critic=share, **kwargs)
     observations = th.randn(4, 3, model.observation_space.shape[0], requires_grad=True)
     actions = model.actor(observations)
     for i in range(3):
         dependence = gradient_norm(actions[:, i], observations)
         assert dependence[i] > 0 and th.all(dependence[np.arange(3) != i] == 0)
+
+
+@pytest.mark.parametrize("agent_index", [True, False])
+def test_shared_actor_reads_the_agent_index_unless_told_not_to(tmp_path, agent_index):
+    env = small_env()
+    kwargs = dict(SMALL, policy_kwargs={"net_arch": [16, 16], "actor_agent_index": agent_index})
+    model = MATD3("MlpPolicy", env, **kwargs).learn(150)
+    observation = th.randn(1, 1, model.observation_space.shape[0])
+    actions = model.actor(observation.expand(2, 3, -1)).detach()  # every UAV given the same observation
+    assert model.actor.net.weights[0].shape[1] == observation.shape[-1] + (3 if agent_index else 0)
+    alike = th.allclose(actions[:, 0], actions[:, 1]) and th.allclose(actions[:, 0], actions[:, 2])
+    assert alike is not agent_index
+    model.save(tmp_path / "model.zip")
+    loaded = MATD3.load(tmp_path / "model.zip")
+    assert loaded.policy_kwargs["actor_agent_index"] is agent_index
+    observations = env.reset()
+    np.testing.assert_array_equal(
+        model.predict(observations, deterministic=True)[0], loaded.predict(observations, deterministic=True)[0]
+    )
 
 
 @pytest.mark.parametrize("critic_inputs", ["joint", "nearest"])
@@ -275,12 +295,13 @@ def test_predict_on_a_pettingzoo_observation_dict():
     env.step(actions)
 
 
-@pytest.mark.parametrize("share_actor", [True, False])
-def test_numpy_predict_equals_the_torch_actor(share_actor):
+@pytest.mark.parametrize(("share_actor", "agent_index"), [(True, True), (True, False), (False, True)])
+def test_numpy_predict_equals_the_torch_actor(share_actor, agent_index):
     from stable_baselines3.common.base_class import BaseAlgorithm
 
     env = small_env()
-    model = MATD3("MlpPolicy", env, share_actor=share_actor, **SMALL)
+    kwargs = dict(SMALL, policy_kwargs={"net_arch": [16, 16], "actor_agent_index": agent_index})
+    model = MATD3("MlpPolicy", env, share_actor=share_actor, **kwargs)
     observations = env.reset()
     for _ in range(2):  # before and after the weights change in place
         torch_actions = BaseAlgorithm.predict(model, observations, deterministic=True)[0]

@@ -242,15 +242,23 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
 @pytest.mark.parametrize("algo", ["td3", "matd3"])
 def test_critic_net_arch_widens_only_the_critics(algo):
     config = training.TrainConfig(algo=algo, net_arch=[8, 8], critic_net_arch=[12])
-    assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": {"pi": [8, 8], "qf": [12]}}
+    assert training.algorithm_keywords(config)["policy_kwargs"]["net_arch"] == {"pi": [8, 8], "qf": [12]}
     plain = replace(config, critic_net_arch=None)
-    assert training.algorithm_keywords(plain)["policy_kwargs"] == {"net_arch": [8, 8]}
+    assert training.algorithm_keywords(plain)["policy_kwargs"]["net_arch"] == [8, 8]
 
 
 def test_critic_inputs_reach_the_multi_agent_algorithms():
     config = training.TrainConfig(algo="matd3", critic_inputs="nearest")
     assert training.algorithm_keywords(config)["critic_inputs"] == "nearest"
     assert "critic_inputs" not in training.algorithm_keywords(replace(config, algo="td3", critic_inputs="joint"))
+
+
+def test_actor_agent_index_reaches_the_multi_agent_policy_only():
+    config = training.TrainConfig(algo="matd3", actor_agent_index=False)
+    assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": [128, 128], "actor_agent_index": False}
+    assert training.algorithm_keywords(replace(config, algo="td3", actor_agent_index=True))["policy_kwargs"] == {
+        "net_arch": [128, 128]
+    }
 
 
 @pytest.mark.parametrize(
@@ -268,6 +276,8 @@ def test_critic_inputs_reach_the_multi_agent_algorithms():
         ({"policy_gradient": "team"}, "policy_gradient: expected one of"),
         ({"critic_inputs": "nearest", "algo": "td3"}, "critic_inputs: td3's critic reads one UAV's row"),
         ({"critic_inputs": "all"}, "critic_inputs: expected one of"),
+        ({"actor_agent_index": False, "algo": "td3"}, "actor_agent_index: only the shared actor of maddpg/matd3"),
+        ({"actor_agent_index": False, "share_actor": False}, "actor_agent_index: only the shared actor"),
         ({"n_uavs": 0}, "n_uavs"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),

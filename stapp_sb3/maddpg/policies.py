@@ -2,7 +2,8 @@
 
 Every network family is one ``StackedMLP``: the weights of all its members (agents, and twin critics) are stacked
 on a leading axis and each layer is one batched matmul, so no Python loop over agents runs on the training path.
-With ``share_actor`` there is one actor whose input carries the agent's one-hot index; with ``share_critic`` one
+With ``share_actor`` there is one actor whose input carries the agent's one-hot index (or, with
+``actor_agent_index=False``, only the agent's observation, as parameter-shared TD3's actor); with ``share_critic`` one
 critic trunk whose N output heads are the agents' Q-values.
 """
 
@@ -141,16 +142,20 @@ class MultiAgentActor(nn.Module):
         net_arch: list[int],
         activation_fn: type[nn.Module],
         shared: bool,
+        agent_index: bool = True,
     ) -> None:
         super().__init__()
         self.n_agents = n_agents
         self.shared = shared
-        in_dim = obs_dim + (n_agents if shared else 0)
+        self.indexed = shared and agent_index  # the shared actor's input carries the one-hot agent index
+        in_dim = obs_dim + (n_agents if self.indexed else 0)
         self.net = StackedMLP(1 if shared else n_agents, in_dim, net_arch, action_dim, activation_fn, True)
         self._numpy_views: tuple[int, list[tuple[np.ndarray, np.ndarray]]] | None = None
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         batch, obs_dim = observations.shape[0], observations.shape[-1]
+        if self.shared and not self.indexed:
+            return self.net(observations.reshape(1, batch * self.n_agents, obs_dim)).reshape(batch, self.n_agents, -1)
         if self.shared:
             # The one-hot input adds row i of the first layer's index block: o_i @ W[:obs] + (W[obs:][i] + b).
             weight, bias = (parameter[0] for parameter in self.net.layers[0])
@@ -175,7 +180,10 @@ class MultiAgentActor(nn.Module):
             self._numpy_views = (first_weight.data_ptr(), views)
         views = self._numpy_views[1]
         batch, obs_dim = observations.shape[0], observations.shape[-1]
-        if self.shared:
+        if self.shared and not self.indexed:
+            weight, bias = views[0]
+            hidden = observations.reshape(1, batch * self.n_agents, obs_dim) @ weight + bias
+        elif self.shared:
             # The one-hot input adds row i of the first layer's index block: (batch * n, obs) @ W[:obs] + b_i
             weight, bias = views[0]
             agent_bias = weight[0, obs_dim:] + bias[0]  # (n_agents, hidden)
@@ -358,7 +366,9 @@ class MADDPGPolicy(BasePolicy):
     :param net_arch: hidden layer sizes of actors and critics, or, as SB3's TD3 takes it,
         ``{"pi": actor sizes, "qf": critic sizes}``
     :param activation_fn: activation between hidden layers
-    :param share_actor: one actor with an agent-index input (else one per agent)
+    :param share_actor: one actor for all agents (else one per agent)
+    :param actor_agent_index: the shared actor also reads the agent's one-hot index (False: only its observation,
+        as parameter-shared TD3's actor, so the agents act alike wherever their observations are alike)
     :param share_critic: one critic with an agent-index input (else one per agent)
     :param n_critics: critics per agent (2 for MATD3's clipped double Q)
     :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.);
@@ -381,6 +391,7 @@ class MADDPGPolicy(BasePolicy):
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         share_actor: bool = True,
+        actor_agent_index: bool = True,
         share_critic: bool = True,
         n_critics: int = 1,
         critic_inputs: str = "joint",
@@ -421,11 +432,12 @@ class MADDPGPolicy(BasePolicy):
                 raise ValueError(f"{name}: expected one or more hidden layer sizes >= 1, got {arch!r}")
         self.activation_fn = activation_fn
         self.share_actor = share_actor
+        self.actor_agent_index = actor_agent_index
         self.share_critic = share_critic
         self.n_critics = n_critics
         self.critic_lr_schedule = critic_lr_schedule
         obs_dim, action_dim = observation_space.shape[0], action_space.shape[0]
-        actor_args = (n_agents, obs_dim, action_dim, actor_arch, activation_fn, share_actor)
+        actor_args = (n_agents, obs_dim, action_dim, actor_arch, activation_fn, share_actor, actor_agent_index)
         critic_args = (n_agents, obs_dim, action_dim, critic_arch, activation_fn, share_critic, n_critics)
         self.actor = MultiAgentActor(*actor_args)
         self.actor_target = MultiAgentActor(*actor_args)
@@ -450,6 +462,7 @@ class MADDPGPolicy(BasePolicy):
             net_arch=self.net_arch,
             activation_fn=self.activation_fn,
             share_actor=self.share_actor,
+            actor_agent_index=self.actor_agent_index,
             share_critic=self.share_critic,
             n_critics=self.n_critics,
             critic_inputs=self.critic_inputs,
