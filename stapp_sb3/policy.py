@@ -170,14 +170,16 @@ def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None =
     """``model`` flying ``env`` as it was trained to: with its observation encoding, its arrival hold
     (``model.arrival_radius``, unless ``arrival_radius`` overrides it) and behind the safety filter if it records
     one (``model.safety_filter``). Refused if trained for another world (its observation size after its encoding,
-    or its number of UAVs)."""
+    or its number of UAVs where its actors need it)."""
     policy = ModelPolicy.for_env(model, spec, env, arrival_radius)
     model_shape = model.observation_space.shape
     if policy.encoding is None:
         env_shape = env.observation_space(env.possible_agents[0]).shape
     else:
         env_shape = policy.encoding.observation_space.shape
-    model_uavs = getattr(model, "n_agents", None)
+    # MADDPG/MATD3 with one index-free shared actor fly any number of UAVs, as parameter-shared TD3 does
+    any_number = getattr(getattr(model, "policy", None), "any_number_of_agents", False)
+    model_uavs = None if any_number else getattr(model, "n_agents", None)
     if model_shape != env_shape or (model_uavs is not None and model_uavs != env.n_uavs):
         trained = f"{model_uavs} UAVs, " if model_uavs is not None else ""
         encoded = "" if policy.encoding is None else f"{policy.encoding.name}-encoded "

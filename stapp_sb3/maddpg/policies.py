@@ -154,8 +154,8 @@ class MultiAgentActor(nn.Module):
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         batch, obs_dim = observations.shape[0], observations.shape[-1]
-        if self.shared and not self.indexed:
-            return self.net(observations.reshape(1, batch * self.n_agents, obs_dim)).reshape(batch, self.n_agents, -1)
+        if self.shared and not self.indexed:  # any number of agents: one row each
+            return self.net(observations.reshape(1, -1, obs_dim)).reshape(*observations.shape[:-1], -1)
         if self.shared:
             # The one-hot input adds row i of the first layer's index block: o_i @ W[:obs] + (W[obs:][i] + b).
             weight, bias = (parameter[0] for parameter in self.net.layers[0])
@@ -182,7 +182,7 @@ class MultiAgentActor(nn.Module):
         batch, obs_dim = observations.shape[0], observations.shape[-1]
         if self.shared and not self.indexed:
             weight, bias = views[0]
-            hidden = observations.reshape(1, batch * self.n_agents, obs_dim) @ weight + bias
+            hidden = observations.reshape(1, -1, obs_dim) @ weight + bias
         elif self.shared:
             # The one-hot input adds row i of the first layer's index block: (batch * n, obs) @ W[:obs] + b_i
             weight, bias = views[0]
@@ -198,7 +198,7 @@ class MultiAgentActor(nn.Module):
             hidden = np.matmul(hidden, weight) + bias
             hidden = activation(hidden) if layer < last else np.tanh(hidden, out=hidden)
         if self.shared:
-            return hidden.reshape(batch, self.n_agents, -1)
+            return hidden.reshape(*observations.shape[:-1], -1)
         return hidden.transpose(1, 0, 2)
 
 
@@ -476,25 +476,37 @@ class MADDPGPolicy(BasePolicy):
     def forward(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
         return self._predict(observation, deterministic)
 
-    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        rows = observation.shape[0]  # type: ignore[union-attr]
+    @property
+    def any_number_of_agents(self) -> bool:
+        """Whether the actor flies any number of agents: one shared actor that reads no agent index."""
+        return self.actor.shared and not self.actor.indexed
+
+    def _agents_per_group(self, rows: int) -> int:
+        """The rows are (sub-env, agent) groups of ``n_agents``, or single rows for an index-free shared actor."""
+        if self.any_number_of_agents:
+            return 1
         if rows % self.n_agents:
             raise ValueError(f"observation: {rows} rows is not a multiple of n_agents={self.n_agents}")
-        joint = observation.reshape(rows // self.n_agents, self.n_agents, -1)  # type: ignore[union-attr]
-        return self.actor(joint).reshape(rows, -1)
+        return self.n_agents
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        rows = observation.shape[0]  # type: ignore[union-attr]
+        group = self._agents_per_group(rows)
+        return self.actor(observation.reshape(rows // group, group, -1)).reshape(rows, -1)  # type: ignore[union-attr]
 
     def predict_rows(self, observations: np.ndarray) -> np.ndarray | None:
         """Actions for VecEnv rows (rows, obs_dim) through the numpy actor; None where that path does not apply."""
         rows = observations.shape[0]
-        if observations.ndim != 2 or rows % self.n_agents:
-            raise ValueError(f"observation: {rows} rows is not a multiple of n_agents={self.n_agents}")
+        if observations.ndim != 2:
+            raise ValueError(f"observation: expected rows (rows, obs_dim), got shape {observations.shape}")
+        group = self._agents_per_group(rows)
         obs_dim = int(np.prod(self.observation_space.shape or ()))
         if observations.shape[1] != obs_dim:
             raise ValueError(
                 f"observation: rows of size {observations.shape[1]}, but the model reads observations of size "
                 f"{obs_dim} (is it trained on an observation encoding?)"
             )
-        joint = np.ascontiguousarray(observations, dtype=np.float32).reshape(rows // self.n_agents, self.n_agents, -1)
+        joint = np.ascontiguousarray(observations, dtype=np.float32).reshape(rows // group, group, -1)
         actions = self.actor.forward_numpy(joint)
         return None if actions is None else actions.reshape(rows, -1)
 
