@@ -110,8 +110,10 @@ class TrainConfig:
     )
     critic_net_arch: list[int] | None = option(None, "hidden layer sizes of the critics (None: net_arch)")
     share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
-    actor_agent_index: bool = option(
-        True, "the shared actor reads the UAV's index beside its observation (off: as TD3's actor) (maddpg/matd3)"
+    actor_agent_index: bool | None = option(
+        None,
+        "the shared actor reads the UAV's index beside its observation (off: as TD3's actor, flies any number of"
+        " UAVs); None: the algorithm's own, off for matd3 and on for maddpg (maddpg/matd3)",
     )
     share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
     critic_inputs: str = option(
@@ -175,7 +177,7 @@ class TrainConfig:
             raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
         if self.critic_inputs != "joint" and self.algo in ("td3", "ddpg"):
             raise ValueError(f"critic_inputs: {self.algo}'s critic reads one UAV's row; only 'joint' applies")
-        if not self.actor_agent_index and (self.algo in ("td3", "ddpg") or not self.share_actor):
+        if self.actor_agent_index is not None and (self.algo in ("td3", "ddpg") or not self.share_actor):
             raise ValueError(
                 "actor_agent_index: only the shared actor of maddpg/matd3 reads an index (td3/ddpg's never does)"
             )
@@ -276,7 +278,6 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         target_noise_clip=config.target_noise_clip,
     )
     multi_agent: dict[str, Any] = dict(
-        policy_kwargs={**common["policy_kwargs"], "actor_agent_index": config.actor_agent_index},
         critic_learning_rate=config.critic_learning_rate,
         share_actor=config.share_actor,
         share_critic=config.share_critic,
@@ -284,6 +285,8 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
     )
     if config.policy_gradient is not None:  # None: the algorithm's own default (a resumed run keeps its own)
         multi_agent.update(policy_gradient=config.policy_gradient)
+    if config.actor_agent_index is not None:  # None: the algorithm's own
+        multi_agent.update(policy_kwargs={**common["policy_kwargs"], "actor_agent_index": config.actor_agent_index})
     return {
         "td3": {**common, **smoothing},
         "ddpg": common,

@@ -79,6 +79,7 @@ def test_matd3_is_maddpg_configured():
     assert (maddpg.n_critics, maddpg.policy_delay, maddpg.target_policy_noise) == (1, 1, 0.0)
     assert (matd3.n_critics, matd3.policy_delay, matd3.target_policy_noise) == (2, 2, 0.2)
     assert matd3.critic.net.weights[0].shape[0] == 2  # twin critics stacked
+    assert (maddpg.actor.indexed, matd3.actor.indexed) == (True, False)
     with pytest.raises(ValueError, match="Policy"):
         MADDPG("CnnPolicy", small_env())
 
@@ -157,6 +158,30 @@ def test_shared_actor_reads_the_agent_index_unless_told_not_to(tmp_path, agent_i
     model.save(tmp_path / "model.zip")
     loaded = MATD3.load(tmp_path / "model.zip")
     assert loaded.policy_kwargs["actor_agent_index"] is agent_index
+    observations = env.reset()
+    np.testing.assert_array_equal(
+        model.predict(observations, deterministic=True)[0], loaded.predict(observations, deterministic=True)[0]
+    )
+
+
+def test_a_matd3_zip_without_actor_agent_index_loads_with_the_index(tmp_path):
+    import json
+    import zipfile
+
+    env = small_env()
+    model = MATD3("MlpPolicy", env, **dict(SMALL, policy_kwargs={"net_arch": [16, 16], "actor_agent_index": True}))
+    model.save(tmp_path / "model.zip")
+    # the zip as a version before the option wrote it: policy_kwargs without the key
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(members["data"])
+    del data["policy_kwargs"]["actor_agent_index"]
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+    loaded = MATD3.load(tmp_path / "old.zip")
+    assert loaded.actor.indexed
     observations = env.reset()
     np.testing.assert_array_equal(
         model.predict(observations, deterministic=True)[0], loaded.predict(observations, deterministic=True)[0]

@@ -254,11 +254,11 @@ def test_critic_inputs_reach_the_multi_agent_algorithms():
 
 
 def test_actor_agent_index_reaches_the_multi_agent_policy_only():
-    config = training.TrainConfig(algo="matd3", actor_agent_index=False)
+    config = training.TrainConfig(algo="maddpg", actor_agent_index=False)
     assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": [128, 128], "actor_agent_index": False}
-    assert training.algorithm_keywords(replace(config, algo="td3", actor_agent_index=True))["policy_kwargs"] == {
-        "net_arch": [128, 128]
-    }
+    for default in (config, replace(config, algo="td3")):  # None: the algorithm's own
+        keywords = training.algorithm_keywords(replace(default, actor_agent_index=None))
+        assert keywords["policy_kwargs"] == {"net_arch": [128, 128]}
 
 
 @pytest.mark.parametrize(
@@ -277,7 +277,7 @@ def test_actor_agent_index_reaches_the_multi_agent_policy_only():
         ({"critic_inputs": "nearest", "algo": "td3"}, "critic_inputs: td3's critic reads one UAV's row"),
         ({"critic_inputs": "all"}, "critic_inputs: expected one of"),
         ({"actor_agent_index": False, "algo": "td3"}, "actor_agent_index: only the shared actor of maddpg/matd3"),
-        ({"actor_agent_index": False, "share_actor": False}, "actor_agent_index: only the shared actor"),
+        ({"actor_agent_index": True, "share_actor": False}, "actor_agent_index: only the shared actor"),
         ({"n_uavs": 0}, "n_uavs"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),

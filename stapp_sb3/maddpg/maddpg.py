@@ -307,8 +307,11 @@ class RowsNormalActionNoise(VectorizedActionNoise):
 
 class MATD3(MADDPG):
     """MADDPG configured as TD3 is over DDPG: twin critics (minimum in the target), target policy smoothing and
-    delayed actor updates. Arguments as :class:`MADDPG`, with the TD3 defaults, and by default the joint policy
-    gradient (``policy_gradient="joint"``; ``"replayed"`` is eq. 4, MADDPG's default)."""
+    delayed actor updates. Arguments as :class:`MADDPG`, with the TD3 defaults, by default the joint policy
+    gradient (``policy_gradient="joint"``; ``"replayed"`` is eq. 4, MADDPG's default) and a shared actor that reads
+    no UAV index (``policy_kwargs={"actor_agent_index": False}``, as parameter-shared TD3's actor; ``True`` adds the
+    one-hot index, MADDPG's default). A zip whose ``policy_kwargs`` have no ``actor_agent_index`` (every zip saved
+    before the option, the shipped ``maddpg-*`` included) loads as it was trained, with the index."""
 
     def __init__(
         self,
@@ -365,7 +368,7 @@ class MATD3(MADDPG):
             n_agents,
             stats_window_size,
             tensorboard_log,
-            policy_kwargs,
+            {"actor_agent_index": False, **(policy_kwargs or {})},  # the policy's own default is the index
             verbose,
             seed,
             device,
