@@ -109,7 +109,7 @@ class TrainConfig:
         [128, 128], "hidden layer sizes of the actors, and of the critics unless critic_net_arch is set"
     )
     critic_net_arch: list[int] | None = option(None, "hidden layer sizes of the critics (None: net_arch)")
-    share_actor: bool = option(True, "one actor for all UAVs, with a UAV-index input (maddpg/matd3)")
+    share_actor: bool = option(True, "one actor for all UAVs, else one per UAV (maddpg/matd3)")
     actor_agent_index: bool | None = option(
         None,
         "the shared actor reads the UAV's index beside its observation (off: as TD3's actor, flies any number of"

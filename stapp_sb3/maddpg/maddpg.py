@@ -50,7 +50,8 @@ class MADDPG(OffPolicyAlgorithm):
     :param train_freq: update the model every ``train_freq`` steps
     :param gradient_steps: gradient steps per update
     :param action_noise: exploration noise (N_t of Algorithm 4), one sample per row
-    :param share_actor: one actor for all agents, with a one-hot agent-index input
+    :param share_actor: one actor for all agents (``policy_kwargs["actor_agent_index"]``: with a one-hot agent-index
+        input, MADDPG's default, or without, MATD3's)
     :param share_critic: one critic for all agents, with a one-hot agent-index input
     :param n_critics: critics per agent; MATD3 takes the minimum of 2 in the target
     :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.); "nearest",
