@@ -3,8 +3,9 @@
 Compares, in one process with interleaved repeats (medians reported):
 - SB3's TD3 with parameter sharing (each VecEnv row is one agent's transition), the reference of issue 3;
 - our MATD3 and MADDPG (joint transitions, centralized critics, networks batched over agents), on their defaults:
-  one shared actor with a UAV-index input, one shared critic trunk with a Q head per UAV; MATD3's actors ascend the
-  sum of the critics at the current joint action (``policy_gradient="joint"``), MADDPG's eq. 4;
+  one shared actor (MATD3's reads no UAV index, MADDPG's a one-hot UAV index), one shared critic trunk with a Q head
+  per UAV; MATD3's actors ascend the sum of the critics at the current joint action (``policy_gradient="joint"``),
+  MADDPG's eq. 4;
 - the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
   for MATD3) per UAV, stacked; and MATD3 with ``share_critic=False`` only ("separate critics": the shared actor,
   a critic pair per UAV);
