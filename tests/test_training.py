@@ -63,9 +63,10 @@ def test_tiny_run_writes_the_run_folder(tmp_path, algo):
     assert load_train_config(run_dir / "config.yaml") == tiny_config(tmp_path, algo=algo)
 
 
-@pytest.mark.parametrize("algo", ["td3", "matd3"])
-def test_a_model_trained_on_the_assignment_encoding_keeps_it(tmp_path, algo):
-    result = train(tiny_config(tmp_path, algo=algo, observation_encoding="assignment", n_uavs=4, n_threats=1))
+@pytest.mark.parametrize(("algo", "actor_agent_index"), [("td3", None), ("matd3", None), ("matd3", True)])
+def test_a_model_trained_on_the_assignment_encoding_keeps_it(tmp_path, algo, actor_agent_index):
+    config = tiny_config(tmp_path, algo=algo, observation_encoding="assignment", n_uavs=4, n_threats=1)
+    result = train(replace(config, actor_agent_index=actor_agent_index))
     env = mutapp_v0.raw_env(n_uavs=4, n_threats=1)
     policy = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", env)
     assert isinstance(policy.encoding, AssignmentEncoding)
@@ -74,10 +75,10 @@ def test_a_model_trained_on_the_assignment_encoding_keeps_it(tmp_path, algo):
     expected, _ = result.model.predict(AssignmentEncoding.for_env(env).encode(rows), deterministic=True)
     np.testing.assert_allclose(policy.act(rows), expected, atol=1e-6)
     other_world = mutapp_v0.raw_env(n_uavs=3, n_threats=2)
-    if algo == "matd3":  # one one-hot UAV index per UAV: bound to its number of UAVs
+    if actor_agent_index:  # one one-hot UAV index per UAV: bound to its number of UAVs
         with pytest.raises(ValueError, match="4 UAVs, assignment-encoded observations of size 25, but this env has 3"):
             load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", other_world)
-    else:  # the encoding's size does not depend on N: a parameter-shared TD3 flies any number of UAVs
+    else:  # the encoding's size does not depend on N: an actor without the index flies any number of UAVs
         observations, _ = other_world.reset(seed=2)
         actions = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", other_world).act(
             np.stack(list(observations.values()))
