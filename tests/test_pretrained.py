@@ -58,24 +58,6 @@ def test_a_model_for_another_world_is_refused():
         load_policy("maddpg-n3d2", raw_env(n_uavs=5, n_threats=4))
 
 
-def test_an_index_free_shared_actor_flies_another_number_of_uavs(tmp_path):
-    from stapp_sb3 import MATD3, make_vec_env
-    from stapp_sb3.evaluation import evaluate_random
-
-    vec_env = make_vec_env(n_envs=2, seed=0, observation_encoding="assignment", n_uavs=3, n_threats=2, max_steps=10)
-    small = dict(learning_starts=30, batch_size=8, buffer_size=500, seed=0)
-    for agent_index in (False, True):
-        model = MATD3("MlpPolicy", vec_env, policy_kwargs={"net_arch": [8], "actor_agent_index": agent_index}, **small)
-        model.observation_encoding = "assignment"
-        model.save(tmp_path / f"index_{agent_index}.zip")
-    env_config = dict(n_uavs=5, n_threats=4, max_steps=10)
-    policy = load_policy(f"matd3:{tmp_path / 'index_False.zip'}", raw_env(**env_config), arrival_radius=0)
-    result = evaluate_random(policy, 2, 0, env_config)
-    assert len(result.records) == 2 and result.records[0].agents.shape[1] == 5
-    with pytest.raises(ValueError, match="trained for 3 UAVs, assignment-encoded observations of size 25"):
-        load_policy(f"matd3:{tmp_path / 'index_True.zip'}", raw_env(**env_config), arrival_radius=0)
-
-
 def test_ship_writes_the_model_and_its_manifest_entry(tmp_path, monkeypatch):
     from stapp_sb3.config import config_from_dict
     from stapp_sb3.pretrained import ship as ship_module

@@ -243,9 +243,9 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
 @pytest.mark.parametrize("algo", ["td3", "matd3"])
 def test_critic_net_arch_widens_only_the_critics(algo):
     config = training.TrainConfig(algo=algo, net_arch=[8, 8], critic_net_arch=[12])
-    assert training.algorithm_keywords(config)["policy_kwargs"]["net_arch"] == {"pi": [8, 8], "qf": [12]}
+    assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": {"pi": [8, 8], "qf": [12]}}
     plain = replace(config, critic_net_arch=None)
-    assert training.algorithm_keywords(plain)["policy_kwargs"]["net_arch"] == [8, 8]
+    assert training.algorithm_keywords(plain)["policy_kwargs"] == {"net_arch": [8, 8]}
 
 
 def test_critic_inputs_reach_the_multi_agent_algorithms():
