@@ -334,6 +334,26 @@ def test_numpy_predict_equals_the_torch_actor(share_actor, agent_index):
         model.learn(200)
 
 
+def test_learn_runs_numpys_blas_on_one_thread_and_restores_it():
+    from stable_baselines3.common.callbacks import BaseCallback
+    from threadpoolctl import ThreadpoolController
+
+    blas = ThreadpoolController().select(internal_api=["openblas", "blis"])
+    if not blas.lib_controllers:
+        pytest.skip("numpy's BLAS here is neither OpenBLAS nor BLIS")
+    seen: list[int] = []
+
+    class BlasThreads(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.extend(info["num_threads"] for info in blas.info())
+            return True
+
+    with blas.limit(limits=2):
+        MATD3("MlpPolicy", small_env(), **SMALL).learn(100, callback=BlasThreads())
+        assert [info["num_threads"] for info in blas.info()] == [2] * len(blas.lib_controllers)
+    assert seen and set(seen) == {1}
+
+
 def test_rows_must_be_a_multiple_of_the_agents():
     model = MADDPG("MlpPolicy", small_env(), **SMALL)
     with pytest.raises(ValueError, match="multiple of n_agents"):

@@ -14,6 +14,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
+from threadpoolctl import ThreadpoolController
 from torch.nn import functional as F
 
 from stapp_sb3.maddpg.buffers import JointReplayBuffer
@@ -274,14 +275,19 @@ class MADDPG(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMADDPG:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        # numpy's OpenBLAS (or BLIS) on one thread while learning: the rollouts' actor runs in numpy
+        # (``predict_rows``), matmuls too small to gain from threads, between torch's updates, and with torch on 2
+        # threads OpenBLAS's threads spinning beside torch's OpenMP ones made ``learn`` 2.5x slower at N = 5
+        # (``docs/benchmarks.md``). MKL is left alone: torch may share it.
+        with ThreadpoolController().select(internal_api=["openblas", "blis"]).limit(limits=1):
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, BaseCallback]:
         if type(self.action_noise) is NormalActionNoise and self.env is not None and self.env.num_envs > 1:
