@@ -277,8 +277,8 @@ class MADDPG(OffPolicyAlgorithm):
     ) -> SelfMADDPG:
         # numpy's OpenBLAS (or BLIS) on one thread while learning: the rollouts' actor runs in numpy
         # (``predict_rows``), matmuls too small to gain from threads, between torch's updates, and with torch on 2
-        # threads OpenBLAS's threads spinning beside torch's OpenMP ones made ``learn`` 2.5x slower at N = 5
-        # (``docs/benchmarks.md``). MKL is left alone: torch may share it.
+        # threads OpenBLAS's threads spinning beside torch's OpenMP ones made ``learn`` about 4x slower at N = 5
+        # (336 against 1320 env-steps/s, ``docs/benchmarks.md``). MKL is left alone: torch may share it.
         with ThreadpoolController().select(internal_api=["openblas", "blis"]).limit(limits=1):
             return super().learn(
                 total_timesteps=total_timesteps,
