@@ -115,7 +115,9 @@ class TrainConfig:
         "the shared actor reads the UAV's index beside its observation (off: as TD3's actor, flies any number of"
         " UAVs); None: the algorithm's own, off for matd3 and on for maddpg (maddpg/matd3)",
     )
-    share_critic: bool = option(True, "one critic for all UAVs, with a UAV-index input (maddpg/matd3)")
+    share_critic: bool = option(
+        True, "one critic trunk for all UAVs with a Q head per UAV, else one per UAV (maddpg/matd3)"
+    )
     critic_inputs: str = option(
         "joint",
         "what critic i reads: every UAV's observation and action (joint), or o_i, a_i and the actions of the 3 UAVs"

@@ -53,7 +53,7 @@ class MADDPG(OffPolicyAlgorithm):
     :param action_noise: exploration noise (N_t of Algorithm 4), one sample per row
     :param share_actor: one actor for all agents (``policy_kwargs["actor_agent_index"]``: with a one-hot agent-index
         input, MADDPG's default, or without, MATD3's)
-    :param share_critic: one critic for all agents, with a one-hot agent-index input
+    :param share_critic: one critic trunk for all agents, with a Q head per agent (else one critic per agent)
     :param n_critics: critics per agent; MATD3 takes the minimum of 2 in the target
     :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.); "nearest",
         o_i, a_i and the actions of the 3 agents nearest to i, one function for every agent like parameter-shared

@@ -369,7 +369,7 @@ class MADDPGPolicy(BasePolicy):
     :param share_actor: one actor for all agents (else one per agent)
     :param actor_agent_index: the shared actor also reads the agent's one-hot index (False: only its observation,
         as parameter-shared TD3's actor, so the agents act alike wherever their observations are alike)
-    :param share_critic: one critic with an agent-index input (else one per agent)
+    :param share_critic: one critic trunk with a Q head per agent (else one critic per agent)
     :param n_critics: critics per agent (2 for MATD3's clipped double Q)
     :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.);
         "nearest", o_i, a_i and the actions of the 3 agents nearest to i (``NearestCritic``)
