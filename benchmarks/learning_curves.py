@@ -10,8 +10,10 @@ With ``--final-episodes N`` it also flies every run's ``final_model.zip`` on N f
 episodes than the evaluations during training have. With ``--late-checkpoints K`` (and ``--final-episodes N``) it
 flies each run's K latest checkpoints the same way (the last of them is the end-of-run model) and averages them per
 run: one snapshot of a policy that still changes from evaluation to evaluation is a noisy measure of a rare event.
-Both also print the UAV-UAV collisions of those flights by where they happen (``collision_kinds``), and both fly
-each model with its own arrival hold unless ``--arrival-radius R`` gives another (0: none).
+Both also print the UAV-UAV collisions of those flights by where they happen (``collision_kinds``) and their
+returns under the reward the models were trained on, split into its terms (``discounted_returns``: does an
+algorithm that collides more earn more of its objective elsewhere?), and both fly each model with its own arrival
+hold unless ``--arrival-radius R`` gives another (0: none).
 
     python benchmarks/learning_curves.py --group "TD3 (shared)=logs/cmp/*td3*" \
         --group "MATD3=logs/cmp/*matd3*" --out docs/results/learning_n3d2.png --final-episodes 3000
@@ -150,7 +152,7 @@ def late_checkpoints_summary(
     models = [final if steps(path) == final_steps and final.exists() else path for path in checkpoints]
     summaries = [model_summary(run_dir, path, episodes, seed, arrival_radius) for path in models]
     means = {}
-    for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio", *COLLISION_KINDS):
+    for key in ("tcr", "cpbaa", "cpbat", "collisions_per_episode", "distance_ratio", *COLLISION_KINDS, *RETURN_TERMS):
         values = [summary[key] for summary in summaries]
         means[key] = None if None in values else float(np.mean(values))  # no distance optimum where targets move
     return means
@@ -180,6 +182,7 @@ def model_summary(run_dir: Path, model: Path, episodes: int, seed: int, arrival_
     # collisions: count them per episode as well (pair-steps; CPBAA x steps x UAVs)
     summary["collisions_per_episode"] = summary["cpbaa"] * summary["mean_steps"] * config.n_uavs
     summary.update(collision_kinds(result.records, env.sizes["agent"], env.sizes["target"]))
+    summary.update(discounted_returns(result.records, config.gamma))
     return summary
 
 
@@ -208,6 +211,25 @@ def collision_kinds(records: list, uav_radius: float, target_radius: float) -> d
     return {kind: count / len(records) for kind, count in counts.items()}
 
 
+# The return and the paper's reward terms (mutapp.md, "Reward"): r_i = r1 + r2_i + r3_i
+RETURN_TERMS = ("return", "coverage r1", "UAV-UAV r2", "UAV-threat r3")
+
+
+def discounted_returns(records: list, gamma: float) -> dict[str, float]:
+    """The discounted return from the layout, sum_t gamma^t r_{i,t} until the episode ends, averaged over UAVs and
+    episodes (what the critics estimate at t = 0), and the same sum of each reward term: coverage r1 (shared),
+    the UAV-UAV critical-area penalty r2_i and the UAV-threat one r3_i. With the "global" reward mode every UAV's
+    reward also holds the others' penalties, so there the terms do not add up to the return."""
+    sums = dict.fromkeys(RETURN_TERMS, 0.0)
+    for record in records:
+        discounts = gamma ** np.arange(record.steps)  # (steps,)
+        sums["return"] += float(discounts @ record.rewards.mean(axis=1))
+        sums["coverage r1"] += float(discounts @ record.r1)
+        sums["UAV-UAV r2"] += float(discounts @ record.r2.mean(axis=1))
+        sums["UAV-threat r3"] += float(discounts @ record.r3.mean(axis=1))
+    return {term: total / len(records) for term, total in sums.items()}
+
+
 def final_row(label: str, summaries: list[dict]) -> str:
     def cell(key: str, percent: bool = False) -> str:
         values = [summary[key] for summary in summaries]
@@ -224,10 +246,10 @@ def final_row(label: str, summaries: list[dict]) -> str:
     return f"| {label} | {len(summaries)} | " + " | ".join(cells) + " |"
 
 
-def kinds_row(label: str, summaries: list[dict]) -> str:
+def columns_row(label: str, summaries: list[dict], keys: tuple[str, ...]) -> str:
     return (
         f"| {label} | {len(summaries)} | "
-        + " | ".join(mean_std([summary[kind] for summary in summaries]) for kind in COLLISION_KINDS)
+        + " | ".join(mean_std([summary[key] for summary in summaries]) for key in keys)
         + " |"
     )
 
@@ -237,6 +259,7 @@ FLOWN_HEADING = (
     "|---|---|---|---|---|---|---|---|"
 )
 KINDS_HEADING = "| group | runs | " + " | ".join(COLLISION_KINDS) + " |\n|---|---|---|---|---|"
+RETURNS_HEADING = "| group | runs | " + " | ".join(RETURN_TERMS) + " |\n|---|---|---|---|---|---|"
 
 
 def main() -> None:
@@ -345,7 +368,13 @@ def main() -> None:
     for models, summaries_by_group in flown.items():
         print_table(
             f"\n{models}: UAV-UAV collisions an episode by where they happen, mean ± std over runs:\n{KINDS_HEADING}",
-            (kinds_row(label, summaries) for label, summaries in summaries_by_group.items()),
+            (columns_row(label, summaries, COLLISION_KINDS) for label, summaries in summaries_by_group.items()),
+        )
+    for models, summaries_by_group in flown.items():
+        print_table(
+            f"\n{models}: discounted return of the training reward from the layout (each run's gamma), mean over"
+            f" UAVs and layouts, and its terms, mean ± std over runs:\n{RETURNS_HEADING}",
+            (columns_row(label, summaries, RETURN_TERMS) for label, summaries in summaries_by_group.items()),
         )
 
 

@@ -50,6 +50,7 @@ ENV_FIELDS = (
     "dt",
     "action_noise",
     "reward_mode",
+    "uav_penalty_weight",
 )
 
 
@@ -71,6 +72,7 @@ class TrainConfig:
     dt: float = option(0.1, "time step")
     action_noise: float = option(0.0, "std of the Gaussian noise on UAV moves (a training option of the env)")
     reward_mode: str = option("mixed", "per-UAV penalties (mixed) or their sum for all (global)", ("mixed", "global"))
+    uav_penalty_weight: float = option(1.0, "weight of the UAV-UAV critical-area penalty r2 (1: the paper's)")
     observation_encoding: str = option(
         "assignment", "what the networks read: the assignment encoding or the env's own observations (spec)", ENCODINGS
     )

@@ -29,6 +29,7 @@ NON_DEFAULT_KWARGS = {
     "uav_radius": 0.04,
     "target_radius": 0.12,
     "threat_radius": 0.1,
+    "uav_penalty_weight": 5.0,
 }
 STILL = np.zeros(2, dtype=np.float32)
 
@@ -126,6 +127,7 @@ def test_pickle_keeps_every_constructor_argument():
     assert (copy.sigma, copy.target_speed, copy.max_speed, copy.dt, copy.action_noise) == (0.2, 0.3, 1.5, 0.05, 0.01)
     assert (copy.reward_mode, copy.render_mode) == ("global", "rgb_array")
     assert copy.sizes == {"agent": 0.04, "target": 0.12, "threat": 0.1}
+    assert copy.uav_penalty_weight == 5.0
     assert copy.observation_space("uav_0").shape == (4 + 4 + 6 + 6,)
     copy.reset(seed=0)
     copy.close()
@@ -188,6 +190,19 @@ def test_global_reward_mode_shares_all_penalties():
     _, rewards, *_ = _first_step(env, scenario)
     # r1 = -0.5; r2 = -0.05 for UAVs 0 and 1; r3 = -0.05 for UAV 2.
     assert list(rewards.values()) == pytest.approx([-0.65, -0.65, -0.65])
+
+
+@pytest.mark.parametrize("weight", [0.0, 1.0, 10.0])
+def test_uav_penalty_weight_scales_r2_only(weight):
+    """r2_i times the weight; r3, r1 and the collision counts as with the paper's weight 1."""
+    env = raw_env(n_uavs=3, n_targets=1, n_threats=1, sigma=0.1, uav_penalty_weight=weight)
+    # UAVs 0 and 1 0.08 apart (a real collision, 0.12 inside the ring); UAV 2 0.25 from the threat (0.05 inside)
+    uavs = [[-0.5, 0.0], [-0.42, 0.0], [0.5, -0.25]]
+    _, rewards, _, _, infos = _first_step(env, make_scenario(uavs, [[0.5, -0.75]], [[0.5, 0.0]]))
+    assert [infos[a]["r2"] for a in env.possible_agents] == pytest.approx([-0.12 * weight, -0.12 * weight, 0.0])
+    assert [infos[a]["r3"] for a in env.possible_agents] == pytest.approx([0.0, 0.0, -0.05])
+    assert list(rewards.values()) == pytest.approx([-0.5 - 0.12 * weight, -0.5 - 0.12 * weight, -0.55])
+    assert infos["uav_0"]["agent_agent_collisions"] == 1 and infos["uav_2"]["threat_collisions"] == 0
 
 
 def test_collision_counts_in_infos():
@@ -359,6 +374,8 @@ def test_n50_runs():
         ({"threat_radius": float("-inf")}, "threat_radius"),
         ({"threat_radius": True}, "threat_radius"),
         ({"reward_mode": "local"}, "reward_mode"),
+        ({"uav_penalty_weight": -1.0}, "uav_penalty_weight"),
+        ({"uav_penalty_weight": float("inf")}, "uav_penalty_weight"),
         ({"render_mode": "human"}, "render_mode"),
     ],
 )

@@ -216,6 +216,8 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
             str(config_file),
             "--sigma",
             "0.3",
+            "--uav-penalty-weight",
+            "4",
             "--n-envs",
             "1",
             "--learning-starts",
@@ -238,6 +240,7 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
     (run_dir,) = tmp_path.glob("mutapp_n3d2__ddpg__*")
     used = load_train_config(run_dir / "config.yaml")
     assert (used.algo, used.sigma, used.total_timesteps, used.net_arch) == ("ddpg", 0.3, 240, [8, 8])
+    assert mutapp_v0.raw_env(**used.env_kwargs).uav_penalty_weight == 4.0
 
 
 @pytest.mark.parametrize("algo", ["td3", "matd3"])
@@ -280,6 +283,7 @@ def test_actor_agent_index_reaches_the_multi_agent_policy_only():
         ({"actor_agent_index": False, "algo": "td3"}, "actor_agent_index: only the shared actor of maddpg/matd3"),
         ({"actor_agent_index": True, "share_actor": False}, "actor_agent_index: only the shared actor"),
         ({"n_uavs": 0}, "n_uavs"),
+        ({"uav_penalty_weight": -1}, "uav_penalty_weight: expected a non-negative number"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),
@@ -373,6 +377,24 @@ def test_collision_kinds_split_the_envs_collision_count():
     assert sum(kinds_of_one_step([[0.3, -0.5], [0.3, -0.39], [-0.8, 0.8]], targets).values()) == 0
 
 
+def test_discounted_returns_are_the_rewards_discounted_from_the_layout():
+    """benchmarks/learning_curves.py's returns: sum_t gamma^t r_{i,t} averaged over UAVs and episodes, and the
+    reward terms' sums, which add up to it with the per-UAV reward."""
+    learning_curves = learning_curves_module()
+    env = mutapp_v0.raw_env(n_uavs=4, n_threats=2, max_steps=20)
+    records = evaluate_random(RandomPolicy(1), 6, 2, env.config).records
+    returns = learning_curves.discounted_returns(records, 0.9)
+    by_hand = np.mean(
+        [sum(0.9**t * np.mean(rewards) for t, rewards in enumerate(record.rewards)) for record in records]
+    )
+    assert returns["return"] == pytest.approx(by_hand)
+    terms = returns["coverage r1"] + returns["UAV-UAV r2"] + returns["UAV-threat r3"]
+    assert terms == pytest.approx(returns["return"])
+    assert returns["UAV-UAV r2"] < 0 and returns["UAV-threat r3"] < 0  # random flights enter critical areas
+    undiscounted = learning_curves.discounted_returns(records[:1], 1.0)
+    assert undiscounted["coverage r1"] == pytest.approx(records[0].r1.sum())
+
+
 def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
     """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations,
     --final-episodes flies each run's final model on fresh layouts of its own env, --late-checkpoints K averages its K
@@ -412,6 +434,12 @@ def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
         assert any(line.startswith(row) for line in late_table), (row, late_table)
     for table in printed.stdout.split("by where they happen")[1:]:  # final models, then the late checkpoints
         assert [line.split(" | ")[0] for line in table.splitlines()[3:5]] == ["| TD3", "| MATD3"], table
+    returns_table = printed.stdout.split("Final models: discounted return")[1].splitlines()
+    for algo, result in results.items():
+        model = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", env)
+        returns = learning_curves_module().discounted_returns(evaluate_random(model, 5, 3, env.config).records, 0.95)
+        row = f"| {algo.upper()} | 1 | {returns['return']:.3f} ± 0.000 | {returns['coverage r1']:.3f} ± 0.000 |"
+        assert any(line.startswith(row) for line in returns_table), (row, returns_table)
     unheld = subprocess.run(
         [*command, "--final-episodes", "5", "--arrival-radius", "0"], capture_output=True, text=True
     )

@@ -37,6 +37,7 @@ Per UAV, on the positions after the step's move (paper Algorithms 1-3):
 - `r2_i = -sum_{j != i} max(0, 0.05 + 0.05 + sigma - d(U_i, U_j))`,
 - `r3_i = -sum_k max(0, 0.05 + 0.15 + sigma - d(U_i, D_k))`.
 `reward_mode="mixed"` gives `r1 + r2_i + r3_i`; `"global"` gives every UAV `r1 + sum_i (r2_i + r3_i)`.
+`uav_penalty_weight` multiplies r2_i (default 1, the paper's reward; not in the spec).
 
 ## Starting State
 A new random layout every episode from the env's seeded `np_random`, by rejection sampling in this order: threats in
@@ -62,7 +63,7 @@ or -1; one-to-one when the task is complete), `task_complete` and `TimeLimit.tru
 ## Arguments
 `n_uavs=3, n_targets=None (= n_uavs), n_threats=2, sigma=0.1, max_steps=50, target_speed=0.0, max_speed=1.0,
 dt=0.1, action_noise=0.0, reward_mode="mixed", render_mode=None, uav_radius=0.05, target_radius=0.10,
-threat_radius=0.15`. Invalid values raise `ValueError` naming the argument.
+threat_radius=0.15, uav_penalty_weight=1.0`. Invalid values raise `ValueError` naming the argument.
 
 ## Version History
 - v0: first release (spec v1).
@@ -132,6 +133,7 @@ class raw_env(ParallelEnv, EzPickle):
         uav_radius: float = UAV_RADIUS,
         target_radius: float = TARGET_RADIUS,
         threat_radius: float = THREAT_RADIUS,
+        uav_penalty_weight: float = 1.0,
     ) -> None:
         EzPickle.__init__(
             self,
@@ -149,6 +151,7 @@ class raw_env(ParallelEnv, EzPickle):
             uav_radius=uav_radius,
             target_radius=target_radius,
             threat_radius=threat_radius,
+            uav_penalty_weight=uav_penalty_weight,
         )
         self.n_uavs = _check_count("n_uavs", n_uavs, 1)
         self.n_targets = self.n_uavs if n_targets is None else _check_count("n_targets", n_targets, 1)
@@ -186,7 +189,10 @@ class raw_env(ParallelEnv, EzPickle):
         n_entities = self.n_targets + self.n_uavs + self.n_threats
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(2 * n_entities + 2 * self.n_uavs,), dtype=np.float32)
         radii = (self.sizes["agent"], self.sizes["target"], self.sizes["threat"])
-        self._rules = StepRules(self.n_uavs, self.n_targets, self.n_threats, self.sigma, *radii)
+        self.uav_penalty_weight = _check_number("uav_penalty_weight", uav_penalty_weight)
+        self._rules = StepRules(
+            self.n_uavs, self.n_targets, self.n_threats, self.sigma, *radii, self.uav_penalty_weight
+        )
         self._uav_slice = slice(self.n_targets, self.n_targets + self.n_uavs)
         self._threat_slice = slice(self.n_targets + self.n_uavs, n_entities)
 
