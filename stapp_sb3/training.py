@@ -127,6 +127,11 @@ class TrainConfig:
         " or current: it did not learn with joint) (maddpg/matd3)",
         tuple(CRITICS),
     )
+    uav_penalty_head: float | None = option(
+        None,
+        "the critics fit the reward's UAV-UAV penalty r2 in a head of their own, on targets this many times r2, and"
+        " count it divided by this, so the objective stays the reward's (None: one head) (maddpg/matd3)",
+    )
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
     torch_threads: int = option(
         1, "torch CPU threads (0: torch's default, one per core, which makes runs sharing few cores contend)"
@@ -181,6 +186,10 @@ class TrainConfig:
             raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
         if self.critic_inputs != "joint" and self.algo in ("td3", "ddpg"):
             raise ValueError(f"critic_inputs: {self.algo}'s critic reads one UAV's row; only 'joint' applies")
+        if self.uav_penalty_head is not None and self.algo in ("td3", "ddpg"):
+            raise ValueError(f"uav_penalty_head: {self.algo}'s critic is SB3's, with one head")
+        if self.uav_penalty_head is not None and not 0 < self.uav_penalty_head < np.inf:
+            raise ValueError(f"uav_penalty_head: expected None or a finite number > 0, got {self.uav_penalty_head}")
         if self.actor_agent_index is not None and (self.algo in ("td3", "ddpg") or not self.share_actor):
             raise ValueError(
                 "actor_agent_index: only the shared actor of maddpg/matd3 reads an index (td3/ddpg's never does)"
@@ -286,6 +295,7 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         share_actor=config.share_actor,
         share_critic=config.share_critic,
         critic_inputs=config.critic_inputs,
+        uav_penalty_head=config.uav_penalty_head,
     )
     if config.policy_gradient is not None:  # None: the algorithm's own default (a resumed run keeps its own)
         multi_agent.update(policy_gradient=config.policy_gradient)

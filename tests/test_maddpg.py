@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env, mutapp_v0
@@ -188,11 +190,19 @@ def test_a_matd3_zip_without_actor_agent_index_loads_with_the_index(tmp_path):
     )
 
 
+@pytest.mark.parametrize("uav_penalty_head", [None, 20.0])
 @pytest.mark.parametrize("critic_inputs", ["joint", "nearest"])
 @pytest.mark.parametrize("share_critic", [True, False])
 @pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
-def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic, critic_inputs):
-    model = algorithm("MlpPolicy", small_env(), share_critic=share_critic, critic_inputs=critic_inputs, **SMALL)
+def test_actor_update_uses_critic_i_at_its_own_action(algorithm, share_critic, critic_inputs, uav_penalty_head):
+    model = algorithm(
+        "MlpPolicy",
+        small_env(),
+        share_critic=share_critic,
+        critic_inputs=critic_inputs,
+        uav_penalty_head=uav_penalty_head,
+        **SMALL,
+    )
     observations, stored = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2)
     own = th.rand(5, 3, 2, requires_grad=True)
     expected = th.stack(
@@ -491,3 +501,98 @@ def test_net_arch_sets_actor_and_critic_widths_apart_as_sb3s_td3_does(tmp_path, 
 def test_net_arch_dict_errors_name_the_key(net_arch, message):
     with pytest.raises(ValueError, match=message):
         MATD3("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": net_arch}))
+
+
+@pytest.mark.parametrize("critic_inputs", ["joint", "nearest"])
+@pytest.mark.parametrize("share_critic", [True, False])
+def test_uav_penalty_head_q_is_the_rest_plus_the_penalty_head_over_its_scale(share_critic, critic_inputs):
+    model = MATD3(
+        "MlpPolicy", small_env(), share_critic=share_critic, critic_inputs=critic_inputs, uav_penalty_head=20.0, **SMALL
+    )
+    observations, actions = th.randn(5, 3, model.observation_space.shape[0]), th.rand(5, 3, 2) * 2 - 1
+    heads = model.critic.outputs(observations, actions)
+    assert heads.shape == (2, 5, 3, 2)  # (twin critics, batch, UAVs, heads)
+    th.testing.assert_close(model.critic(observations, actions), heads[..., 0] + heads[..., 1] / 20)
+    # Each head is a function of its own: the penalty head is not the rest head scaled
+    assert not th.allclose(heads[..., 1], heads[..., 0] * (heads[..., 1] / heads[..., 0]).mean())
+
+
+class InfosRecorder(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.step_infos: list[list[dict]] = []
+
+    def _on_step(self) -> bool:
+        self.step_infos.append(self.locals["infos"])
+        return True
+
+
+def test_buffer_keeps_each_rewards_uav_penalty_from_the_step_infos():
+    env = small_env(n_envs=2, n_uavs=5)
+    model = MATD3("MlpPolicy", env, uav_penalty_head=10.0, **dict(SMALL, learning_starts=10_000))
+    recorder = InfosRecorder()
+    model.learn(env.num_envs * 40, callback=recorder)
+    buffer = model.replay_buffer
+    expected = np.array([[info["r2"] for info in infos] for infos in recorder.step_infos]).reshape(40, 2, 5)
+    np.testing.assert_array_equal(buffer.uav_penalties[:40], expected.astype(np.float32))
+    assert (expected < 0).any()  # some UAVs were inside each other's critical areas
+    np.random.seed(0)
+    samples = buffer.sample(32)
+    np.random.seed(0)
+    steps, subs = np.random.randint(0, buffer.pos, size=32), np.random.randint(0, buffer.n_sub_envs, size=32)
+    np.testing.assert_array_equal(samples.uav_penalties.numpy(), buffer.uav_penalties[steps, subs])
+    # Without the head nothing more is stored or sampled
+    plain = MATD3("MlpPolicy", env, **dict(SMALL, learning_starts=10_000)).learn(env.num_envs * 2)
+    assert plain.replay_buffer.uav_penalties is None and plain.replay_buffer.sample(4).uav_penalties is None
+
+
+def test_buffer_names_the_missing_uav_penalty():
+    model = MATD3("MlpPolicy", small_env(n_envs=1), uav_penalty_head=10.0, **SMALL)
+    rows = np.zeros((3, model.observation_space.shape[0]), dtype=np.float32)
+    with pytest.raises(ValueError, match="infos: a step's infos hold no 'r2'"):
+        model.replay_buffer.add(rows, rows, np.zeros((3, 2)), np.zeros(3), np.zeros(3), [{}, {}, {}])
+
+
+@pytest.mark.parametrize("algorithm", [MADDPG, MATD3])
+def test_uav_penalty_head_trains_each_head_on_its_own_target(algorithm):
+    scale = 20.0
+    model = algorithm("MlpPolicy", small_env(), uav_penalty_head=scale, **dict(SMALL, learning_starts=200)).learn(200)
+    buffer = model.replay_buffer
+    buffer.uav_penalties[:] = -0.1 * np.random.default_rng(0).random(buffer.uav_penalties.shape)  # r2 in every row
+    before = copy.deepcopy(model.policy)
+    model.set_logger(configure(None, [""]))
+    np.random.seed(3)
+    th.manual_seed(3)
+    model.train(gradient_steps=1, batch_size=16)
+    np.random.seed(3)
+    th.manual_seed(3)
+    replay = buffer.sample(16)
+    with th.no_grad():
+        next_actions = before.actor_target(replay.next_observations)
+        if model.target_policy_noise > 0:
+            noise = (th.randn_like(next_actions) * model.target_policy_noise).clamp(-0.5, 0.5)
+            next_actions = (next_actions + noise).clamp(-1, 1)
+        heads = before.critic_target.outputs(replay.next_observations, next_actions)  # (critics, B, N, 2)
+        q_values = heads[..., 0] + heads[..., 1] / scale
+        chosen = heads[0]
+        if model.n_critics == 2:  # both heads of the critic whose Q is the lesser
+            chosen = th.where((q_values[1] < q_values[0]).unsqueeze(-1), heads[1], heads[0])
+        r2 = replay.uav_penalties
+        head_rewards = th.stack([replay.rewards - r2, scale * r2], dim=-1)
+        targets = head_rewards + model.gamma * (1 - replay.dones).unsqueeze(-1) * chosen
+        expected = ((before.critic.outputs(replay.observations, replay.actions) - targets) ** 2).sum() / 16
+    assert model.logger.name_to_value["train/critic_loss"] == pytest.approx(expected.item(), rel=1e-5)
+
+
+def test_uav_penalty_head_survives_save_load_and_is_validated(tmp_path):
+    env = small_env()
+    model = MATD3("MlpPolicy", env, uav_penalty_head=10.0, **SMALL).learn(150)
+    model.save(tmp_path / "model.zip")
+    loaded = MATD3.load(tmp_path / "model.zip", env=env)
+    assert loaded.uav_penalty_head == 10.0 and loaded.critic.n_heads == 2
+    observations, actions = th.randn(4, 3, env.observation_space.shape[0]), th.rand(4, 3, 2)
+    th.testing.assert_close(loaded.critic(observations, actions), model.critic(observations, actions))
+    loaded.learn(60, reset_num_timesteps=False)
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(ValueError, match="uav_penalty_head: expected None or a finite number > 0"):
+            MATD3("MlpPolicy", env, uav_penalty_head=bad)

@@ -257,6 +257,12 @@ def test_critic_inputs_reach_the_multi_agent_algorithms():
     assert "critic_inputs" not in training.algorithm_keywords(replace(config, algo="td3", critic_inputs="joint"))
 
 
+def test_uav_penalty_head_reaches_the_multi_agent_algorithms():
+    config = training.TrainConfig(algo="maddpg", uav_penalty_head=30.0)
+    assert training.algorithm_keywords(config)["uav_penalty_head"] == 30.0
+    assert "uav_penalty_head" not in training.algorithm_keywords(replace(config, algo="td3", uav_penalty_head=None))
+
+
 def test_actor_agent_index_reaches_the_multi_agent_policy_only():
     config = training.TrainConfig(algo="maddpg", actor_agent_index=False)
     assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": [128, 128], "actor_agent_index": False}
@@ -284,6 +290,8 @@ def test_actor_agent_index_reaches_the_multi_agent_policy_only():
         ({"actor_agent_index": True, "share_actor": False}, "actor_agent_index: only the shared actor"),
         ({"n_uavs": 0}, "n_uavs"),
         ({"uav_penalty_weight": -1}, "uav_penalty_weight: expected a non-negative number"),
+        ({"uav_penalty_head": 10, "algo": "td3"}, "uav_penalty_head: td3's critic is SB3's, with one head"),
+        ({"uav_penalty_head": 0}, r"uav_penalty_head: expected None or a finite number > 0, got 0"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),

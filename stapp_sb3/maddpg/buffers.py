@@ -23,6 +23,7 @@ class JointReplayBufferSamples(NamedTuple):
     next_observations: th.Tensor  # (batch, n_agents, obs_dim)
     dones: th.Tensor  # (batch, 1), 1 only for a real termination
     rewards: th.Tensor  # (batch, n_agents)
+    uav_penalties: th.Tensor | None = None  # (batch, n_agents): the rewards' UAV-UAV terms r2, where stored
 
 
 class JointReplayBuffer(ReplayBuffer):
@@ -38,7 +39,11 @@ class JointReplayBuffer(ReplayBuffer):
     :param optimize_memory_usage: not supported (must be False)
     :param handle_timeout_termination: store time-limit ends as not done
     :param n_agents: rows per sub-env
+    :param store_uav_penalty: also keep each reward's UAV-UAV penalty, ``infos[row]["r2"]`` (for critics with
+        ``uav_penalty_head``)
     """
+
+    uav_penalties: np.ndarray | None = None  # also the value of a buffer pickled before the option
 
     def __init__(
         self,
@@ -50,6 +55,7 @@ class JointReplayBuffer(ReplayBuffer):
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
         n_agents: int = 1,
+        store_uav_penalty: bool = False,
     ) -> None:
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage: not supported by JointReplayBuffer")
@@ -67,6 +73,7 @@ class JointReplayBuffer(ReplayBuffer):
         self.next_observations = np.zeros(self.observations.shape, dtype=self.observations.dtype)
         self.actions = np.zeros((steps, subs, n_agents, self.action_dim), dtype=action_space.dtype)
         self.rewards = np.zeros((steps, subs, n_agents), dtype=np.float32)
+        self.uav_penalties = np.zeros(self.rewards.shape, dtype=np.float32) if store_uav_penalty else None
         self.dones = np.zeros((steps, subs), dtype=np.float32)
         self.timeouts = np.zeros((steps, subs), dtype=np.float32)
 
@@ -84,6 +91,15 @@ class JointReplayBuffer(ReplayBuffer):
         self.next_observations[self.pos] = next_obs.reshape(subs, n, *self.obs_shape)
         self.actions[self.pos] = action.reshape(subs, n, self.action_dim)
         self.rewards[self.pos] = reward.reshape(subs, n)
+        if self.uav_penalties is not None:
+            try:
+                penalties = [info["r2"] for info in infos]
+            except KeyError:
+                raise ValueError(
+                    "infos: a step's infos hold no 'r2' (the reward's UAV-UAV penalty), which store_uav_penalty "
+                    "(uav_penalty_head) reads; stapp_sb3's mutapp env reports it"
+                ) from None
+            self.uav_penalties[self.pos] = np.reshape(penalties, (subs, n))
         first_rows = range(0, subs * n, n)  # all agents of a sub-env end together: read agent 0's row
         self.dones[self.pos] = done[::n]
         if self.handle_timeout_termination:
@@ -117,4 +133,5 @@ class JointReplayBuffer(ReplayBuffer):
             gather(self.next_observations),
             th.from_numpy(dones[:, None]).to(self.device),
             gather(self.rewards),
+            None if self.uav_penalties is None else gather(self.uav_penalties),
         )

@@ -17,7 +17,7 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from threadpoolctl import ThreadpoolController
 from torch.nn import functional as F
 
-from stapp_sb3.maddpg.buffers import JointReplayBuffer
+from stapp_sb3.maddpg.buffers import JointReplayBuffer, JointReplayBufferSamples
 from stapp_sb3.maddpg.policies import (
     CentralizedCritic,
     MADDPGPolicy,
@@ -59,6 +59,10 @@ class MADDPG(OffPolicyAlgorithm):
         o_i, a_i and the actions of the 3 agents nearest to i, one function for every agent like parameter-shared
         TD3's critic (``NearestCritic``; train it with ``policy_gradient`` "replayed" or "current": at N = 3 it did
         not learn with "joint", ``docs/results/learning_n3d2_nearest.md``)
+    :param uav_penalty_head: None: one critic output per Q-value. A number s > 0: each Q-value is the sum of two
+        heads, Q = Q_rest + Q_uav / s, fitted on their own TD targets, the return of the reward less its UAV-UAV
+        penalty r2 (read from the step infos' "r2") and that of s * r2. The objective stays the reward's return;
+        the small UAV-UAV term is fitted s times larger (``CriticHeads``)
     :param policy_delay: critic updates per actor and target update (MATD3: 2)
     :param target_policy_noise: std of the noise added to target actions (MATD3's smoothing; 0: none)
     :param target_noise_clip: clip of that noise
@@ -102,6 +106,7 @@ class MADDPG(OffPolicyAlgorithm):
         share_critic: bool = True,
         n_critics: int = 1,
         critic_inputs: str = "joint",
+        uav_penalty_head: float | None = None,
         policy_delay: int = 1,
         target_policy_noise: float = 0.0,
         target_noise_clip: float = 0.0,
@@ -153,6 +158,7 @@ class MADDPG(OffPolicyAlgorithm):
         self.share_critic = share_critic
         self.n_critics = n_critics
         self.critic_inputs = critic_inputs
+        self.uav_penalty_head = uav_penalty_head
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
@@ -163,7 +169,7 @@ class MADDPG(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         if self.n_envs % self.n_agents:
             raise ValueError(f"env: {self.n_envs} VecEnv rows is not a multiple of n_agents={self.n_agents}")
-        self.replay_buffer_kwargs = {"n_agents": self.n_agents}
+        self.replay_buffer_kwargs = {"n_agents": self.n_agents, "store_uav_penalty": self.uav_penalty_head is not None}
         self.critic_lr_schedule = FloatSchedule(
             self.learning_rate if self.critic_learning_rate is None else self.critic_learning_rate
         )
@@ -173,6 +179,7 @@ class MADDPG(OffPolicyAlgorithm):
             share_critic=self.share_critic,
             n_critics=self.n_critics,
             critic_inputs=self.critic_inputs,
+            uav_penalty_head=self.uav_penalty_head,
             critic_lr_schedule=self.critic_lr_schedule,
         )
         super()._setup_model()
@@ -196,20 +203,28 @@ class MADDPG(OffPolicyAlgorithm):
 
         for _ in range(gradient_steps):
             self._n_updates += 1
-            replay = self.replay_buffer.sample(batch_size)  # type: ignore[union-attr]
-            # Shapes: observations (B, N, obs), actions (B, N, act), rewards (B, N), dones (B, 1).
+            replay: JointReplayBufferSamples = self.replay_buffer.sample(batch_size)  # type: ignore[union-attr,assignment]
+            # Shapes: observations (B, N, obs), actions (B, N, act), rewards (B, N), dones (B, 1); K heads per Q
+            # (1, or 2 with uav_penalty_head).
             with th.no_grad():
                 next_actions = self.actor_target(replay.next_observations)  # a'_j = mu'_j(o'_j), (B, N, act)
                 if self.target_policy_noise > 0:  # MATD3: target policy smoothing
                     noise = th.randn_like(next_actions).mul_(self.target_policy_noise)
                     noise.clamp_(-self.target_noise_clip, self.target_noise_clip)
                     next_actions = next_actions.add_(noise).clamp_(-1, 1)
-                # (n_critics, B, N) -> min over critics -> (B, N); y of eq. 3
-                next_q = self.critic_target(replay.next_observations, next_actions).min(dim=0).values
-                target_q = th.addcmul(replay.rewards, 1 - replay.dones, next_q, value=self.gamma)  # r + gamma (1-d) Q'
+                next_heads = self.critic_target.outputs(replay.next_observations, next_actions)  # (n_critics, B, N, K)
+                # The heads of the critic with the least Q (MATD3's clipped double Q): (1, B, N, K)
+                if next_heads.shape[-1] == 1:
+                    next_heads = next_heads.min(dim=0, keepdim=True).values
+                else:
+                    least = self.critic.combine(next_heads).argmin(dim=0, keepdim=True)  # (1, B, N)
+                    next_heads = next_heads.gather(0, least.unsqueeze(-1).expand_as(next_heads[:1]))
+                rewards = self.critic.head_rewards(replay.rewards, replay.uav_penalties)  # (B, N, K)
+                # y of eq. 3 for every head: r + gamma (1 - d) Q', (B, N, K)
+                target_q = th.addcmul(rewards, (1 - replay.dones).unsqueeze(-1), next_heads[0], value=self.gamma)
 
-            current_q = self.critic(replay.observations, replay.actions)  # (n_critics, B, N)
-            # Eq. 3 for every agent i and critic: mean over the batch, summed over agents and critics.
+            current_q = self.critic.outputs(replay.observations, replay.actions)  # (n_critics, B, N, K)
+            # Eq. 3 for every agent i, critic and head: mean over the batch, summed over the rest.
             critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="sum") / batch_size
             critic_losses.append(critic_loss.item())
             for parameter in self._critic_parameters:  # zero_grad(set_to_none=True) without the optimizer's wrapper
@@ -338,6 +353,7 @@ class MATD3(MADDPG):
         share_critic: bool = True,
         n_critics: int = 2,
         critic_inputs: str = "joint",
+        uav_penalty_head: float | None = None,
         policy_delay: int = 2,
         target_policy_noise: float = 0.2,
         target_noise_clip: float = 0.5,
@@ -368,6 +384,7 @@ class MATD3(MADDPG):
             share_critic,
             n_critics,
             critic_inputs,
+            uav_penalty_head,
             policy_delay,
             target_policy_noise,
             target_noise_clip,

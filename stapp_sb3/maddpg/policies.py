@@ -202,12 +202,52 @@ class MultiAgentActor(nn.Module):
         return hidden.transpose(1, 0, 2)
 
 
-class CentralizedCritic(nn.Module):
+class CriticHeads(nn.Module):
+    """What both critic kinds share: each Q-value is one head, or, with ``uav_penalty_head``, the sum of two.
+
+    With ``uav_penalty_head = s`` every Q-value is Q = Q_rest + Q_uav / s: head 0 learns the return of the reward
+    less its UAV-UAV penalty r2 (``infos["r2"]``), head 1 the return of s * r2, each on its own TD target. The sum
+    is the return of the reward itself, so the actors ascend the same objective; the UAV-UAV head is fitted at s
+    times its scale, where one head would fit r2's share (0.05-0.09% of the return) within the error of the rest.
+    """
+
+    head_weights: th.Tensor
+
+    def __init__(self, uav_penalty_head: float | None) -> None:
+        super().__init__()
+        self.uav_penalty_head = uav_penalty_head
+        self.n_heads = 1 if uav_penalty_head is None else 2
+        weights = [1.0] if uav_penalty_head is None else [1.0, 1.0 / uav_penalty_head]
+        # Q = outputs @ head_weights; derived from the constructor argument, so not saved in the state dict
+        self.register_buffer("head_weights", th.tensor(weights), persistent=False)
+
+    def combine(self, outputs: th.Tensor) -> th.Tensor:
+        """Q-values (...) from head outputs (..., n_heads)."""
+        return outputs[..., 0] if self.n_heads == 1 else outputs @ self.head_weights
+
+    def head_rewards(self, rewards: th.Tensor, uav_penalties: th.Tensor | None) -> th.Tensor:
+        """Each head's reward (batch, N, n_heads) from the rewards and their UAV-UAV penalties r2 (batch, N)."""
+        if self.uav_penalty_head is None:
+            return rewards.unsqueeze(-1)
+        if uav_penalties is None:
+            raise ValueError("uav_penalty_head: the replay buffer holds no UAV-UAV penalties (store_uav_penalty)")
+        return th.stack([rewards - uav_penalties, uav_penalties * self.uav_penalty_head], dim=-1)
+
+    def outputs(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
+        """Head outputs (n_critics or 1, batch, N, n_heads)."""
+        raise NotImplementedError
+
+    def forward(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
+        """(n_critics, batch, N), or (1, batch, N) with ``first_critic_only`` (the critic an actor ascends)."""
+        return self.combine(self.outputs(observations, actions, first_critic_only))
+
+
+class CentralizedCritic(CriticHeads):
     """Critics Q_i(x, a_1..a_N) of eq. 3, ``n_critics`` per agent (twin critics for MATD3).
 
     Every critic takes the joint observation x = (o_1..o_N) and the joint action in agent order. Shared: one
-    network whose N outputs are Q_1..Q_N (one head per agent on a common trunk), so a minibatch passes the trunk
-    once for all agents. Separate: N networks with one output each.
+    network whose N outputs are Q_1..Q_N (one head per agent on a common trunk, ``n_heads`` outputs per agent),
+    so a minibatch passes the trunk once for all agents. Separate: N networks with ``n_heads`` outputs each.
     Input: observations (batch, N, obs_dim), actions (batch, N, action_dim). Output: (n_critics, batch, N).
     """
 
@@ -222,25 +262,26 @@ class CentralizedCritic(nn.Module):
         activation_fn: type[nn.Module],
         shared: bool,
         n_critics: int,
+        uav_penalty_head: float | None = None,
     ) -> None:
-        super().__init__()
+        super().__init__(uav_penalty_head)
         self.n_agents = n_agents
         self.n_critics = n_critics
         self.shared = shared
         in_dim = n_agents * (obs_dim + action_dim)
-        members, out_dim = (n_critics, n_agents) if shared else (n_critics * n_agents, 1)
+        members, out_dim = (n_critics, n_agents * self.n_heads) if shared else (n_critics * n_agents, self.n_heads)
         self.net = StackedMLP(members, in_dim, net_arch, out_dim, activation_fn, False)
 
-    def forward(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
-        """(n_critics, batch, N), or (1, batch, N) with ``first_critic_only`` (the critic an actor ascends)."""
+    def outputs(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
         batch, n = observations.shape[0], self.n_agents
         n_used = 1 if first_critic_only else self.n_critics
         members = slice(0, 1 if self.shared else n) if first_critic_only else slice(None)  # critic-major order
         inputs = th.cat([observations.reshape(batch, -1), actions.reshape(batch, -1)], dim=-1)  # (batch, in)
-        q_values = self.net(inputs.expand(n_used * (1 if self.shared else n), -1, -1), members)
+        outputs = self.net(inputs.expand(n_used * (1 if self.shared else n), -1, -1), members)
         if self.shared:
-            return q_values  # heads are agents: (n_used, batch, N)
-        return q_values.reshape(n_used, n, batch).transpose(1, 2)  # (n_used * N, batch, 1) -> (n_used, batch, N)
+            return outputs.reshape(n_used, batch, n, self.n_heads)  # outputs are (agent, head) pairs
+        # (n_used * N, batch, heads) -> (n_used, batch, N, heads)
+        return outputs.reshape(n_used, n, batch, self.n_heads).transpose(1, 2)
 
     def q_with_own_actions(
         self, observations: th.Tensor, stored_actions: th.Tensor, own_actions: th.Tensor
@@ -268,17 +309,20 @@ class CentralizedCritic(nn.Module):
             hidden = self.net.activate(th.baddbmm(base, variants_first, action_rows[0]))
             # The trunk's hidden layers on all variants in one pass: (1, i * batch, H) -> (i, batch, H)
             hidden = self.net(hidden.reshape(1, n * batch, -1), members, start=1, stop=-1).reshape(n, batch, -1)
-            # Only head i of variant i is used: (i, batch, H) @ (i, H, 1) + b_i -> (batch, N)
-            head_weights, head_biases = (parameter[0] for parameter in self.net.layers[-1])  # (H, N), (1, N)
-            q_own = th.baddbmm(head_biases.reshape(n, 1, 1), hidden, head_weights.t().unsqueeze(-1))
+            # Only Q_i of variant i is used. The output layer is linear, so Q_i's weights are its heads' combined:
+            # (H, N * heads) -> (H, N); then (i, batch, H) @ (i, H, 1) + b_i -> (batch, N)
+            head_weights, head_biases = (parameter[0] for parameter in self.net.layers[-1])
+            q_weights = self.combine(head_weights.reshape(-1, n, self.n_heads))  # (H, N)
+            q_biases = self.combine(head_biases.reshape(n, self.n_heads))  # (N,)
+            q_own = th.baddbmm(q_biases.reshape(n, 1, 1), hidden, q_weights.t().unsqueeze(-1))
             return q_own[..., 0].t()
         # Member i is agent i's critic and sees only its own variant: (N, batch, H)
         own_rows = action_rows[th.arange(n), th.arange(n)]  # (N, action_dim, H)
         hidden = self.net.activate(th.baddbmm(base, variants_first, own_rows))
-        return self.net(hidden, members, start=1)[..., 0].transpose(0, 1)
+        return self.combine(self.net(hidden, members, start=1)).transpose(0, 1)  # (N, batch, heads) -> (batch, N)
 
 
-class NearestCritic(nn.Module):
+class NearestCritic(CriticHeads):
     """Critics Q_i(o_i, a_i, a of the k UAVs nearest to i, nearest first), ``n_critics`` per agent.
 
     Centralized, since critic i reads other UAVs' actions, and egocentric like parameter-shared TD3's critic
@@ -301,15 +345,17 @@ class NearestCritic(nn.Module):
         activation_fn: type[nn.Module],
         shared: bool,
         n_critics: int,
+        uav_penalty_head: float | None = None,
         n_nearest: int = 3,
     ) -> None:
-        super().__init__()
+        super().__init__(uav_penalty_head)
         self.n_agents = n_agents
         self.n_critics = n_critics
         self.shared = shared
         self.n_nearest = min(n_nearest, n_agents - 1)
         in_dim = obs_dim + (1 + self.n_nearest) * action_dim
-        self.net = StackedMLP(n_critics if shared else n_critics * n_agents, in_dim, net_arch, 1, activation_fn, False)
+        members = n_critics if shared else n_critics * n_agents
+        self.net = StackedMLP(members, in_dim, net_arch, self.n_heads, activation_fn, False)
 
     def nearest(self, observations: th.Tensor) -> th.Tensor:
         """(batch, N, k) indices of each agent's k nearest other agents, nearest first."""
@@ -325,29 +371,29 @@ class NearestCritic(nn.Module):
         neighbours = other_actions.gather(1, index).reshape(batch, n, self.n_nearest * action_dim)
         return th.cat([observations, own_actions, neighbours], dim=-1)
 
-    def q_values(self, rows: th.Tensor, first_critic_only: bool) -> th.Tensor:
-        """(n_used, batch, N) from rows (batch, N, in); members are critic-major, as in ``CentralizedCritic``."""
+    def row_outputs(self, rows: th.Tensor, first_critic_only: bool) -> th.Tensor:
+        """(n_used, batch, N, heads) from rows (batch, N, in); members are critic-major, as in
+        ``CentralizedCritic``."""
         batch, n = rows.shape[:2]
         n_used = 1 if first_critic_only else self.n_critics
         per_critic = 1 if self.shared else n
         members = slice(0, per_critic) if first_critic_only else slice(None)
         if self.shared:
-            # every agent's row through the one network: (n_used, batch * N, in) -> (n_used, batch, N)
+            # every agent's row through the one network: (n_used, batch * N, in) -> (n_used, batch, N, heads)
             flat = rows.reshape(1, batch * n, -1).expand(n_used, -1, -1)
-            return self.net(flat, members).reshape(n_used, batch, n)
-        # member c * N + i sees agent i's rows: (n_used * N, batch, in) -> (n_used, batch, N)
+            return self.net(flat, members).reshape(n_used, batch, n, self.n_heads)
+        # member c * N + i sees agent i's rows: (n_used * N, batch, in) -> (n_used, batch, N, heads)
         per_agent = rows.transpose(0, 1).unsqueeze(0).expand(n_used, -1, -1, -1).reshape(n_used * n, batch, -1)
-        return self.net(per_agent, members).reshape(n_used, n, batch).transpose(1, 2)
+        return self.net(per_agent, members).reshape(n_used, n, batch, self.n_heads).transpose(1, 2)
 
-    def forward(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
-        """(n_critics, batch, N), or (1, batch, N) with ``first_critic_only`` (the critic an actor ascends)."""
-        return self.q_values(self.rows(observations, actions, actions), first_critic_only)
+    def outputs(self, observations: th.Tensor, actions: th.Tensor, first_critic_only: bool = False) -> th.Tensor:
+        return self.row_outputs(self.rows(observations, actions, actions), first_critic_only)
 
     def q_with_own_actions(
         self, observations: th.Tensor, stored_actions: th.Tensor, own_actions: th.Tensor
     ) -> th.Tensor:
         """First critic's Q_i(o_i, own_i, the neighbours' stored actions) for every agent i (eq. 4), (batch, N)."""
-        return self.q_values(self.rows(observations, own_actions, stored_actions), True)[0]
+        return self.combine(self.row_outputs(self.rows(observations, own_actions, stored_actions), True)[0])
 
 
 CRITICS = {"joint": CentralizedCritic, "nearest": NearestCritic}
@@ -373,6 +419,8 @@ class MADDPGPolicy(BasePolicy):
     :param n_critics: critics per agent (2 for MATD3's clipped double Q)
     :param critic_inputs: what critic i reads: "joint", every agent's observation and action (Lowe et al.);
         "nearest", o_i, a_i and the actions of the 3 agents nearest to i (``NearestCritic``)
+    :param uav_penalty_head: None: one output per Q-value. A number s > 0: two, the return less the UAV-UAV
+        penalty's and s times the UAV-UAV penalty's, summed as Q = Q_rest + Q_uav / s (``CriticHeads``)
     :param critic_lr_schedule: critic learning rate schedule (None: ``lr_schedule``)
     :param optimizer_class: optimizer of actors and critics
     :param optimizer_kwargs: its extra keyword arguments (None: ``fused=True`` for Adam where torch has it, one
@@ -395,6 +443,7 @@ class MADDPGPolicy(BasePolicy):
         share_critic: bool = True,
         n_critics: int = 1,
         critic_inputs: str = "joint",
+        uav_penalty_head: float | None = None,
         critic_lr_schedule: Schedule | None = None,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
@@ -416,6 +465,9 @@ class MADDPGPolicy(BasePolicy):
         if critic_inputs not in CRITICS:
             raise ValueError(f"critic_inputs: expected one of {list(CRITICS)}, got {critic_inputs!r}")
         self.critic_inputs = critic_inputs
+        if uav_penalty_head is not None and not 0 < uav_penalty_head < math.inf:
+            raise ValueError(f"uav_penalty_head: expected None or a finite number > 0, got {uav_penalty_head!r}")
+        self.uav_penalty_head = uav_penalty_head
         if isinstance(net_arch, dict):  # SB3's TD3 form
             if set(net_arch) != {"pi", "qf"}:
                 raise ValueError(f"net_arch: expected a dict with the keys 'pi' and 'qf', got {net_arch!r}")
@@ -438,7 +490,16 @@ class MADDPGPolicy(BasePolicy):
         self.critic_lr_schedule = critic_lr_schedule
         obs_dim, action_dim = observation_space.shape[0], action_space.shape[0]
         actor_args = (n_agents, obs_dim, action_dim, actor_arch, activation_fn, share_actor, actor_agent_index)
-        critic_args = (n_agents, obs_dim, action_dim, critic_arch, activation_fn, share_critic, n_critics)
+        critic_args = (
+            n_agents,
+            obs_dim,
+            action_dim,
+            critic_arch,
+            activation_fn,
+            share_critic,
+            n_critics,
+            uav_penalty_head,
+        )
         self.actor = MultiAgentActor(*actor_args)
         self.actor_target = MultiAgentActor(*actor_args)
         self.actor_target.load_state_dict(self.actor.state_dict())
@@ -466,6 +527,7 @@ class MADDPGPolicy(BasePolicy):
             share_critic=self.share_critic,
             n_critics=self.n_critics,
             critic_inputs=self.critic_inputs,
+            uav_penalty_head=self.uav_penalty_head,
             critic_lr_schedule=self.critic_lr_schedule,
             lr_schedule=self._dummy_schedule,
             optimizer_class=self.optimizer_class,
