@@ -9,8 +9,9 @@ Compares, in one process with interleaved repeats (medians reported):
 - the same two with ``share_actor=False, share_critic=False`` ("separate networks"): one actor and one critic (two
   for MATD3) per UAV, stacked; and MATD3 with ``share_critic=False`` only ("separate critics": the shared actor,
   a critic pair per UAV);
-- MATD3 with eq. 4's policy gradient (``policy_gradient="replayed"``), and MATD3 with ``critic_inputs="nearest"``
-  (critic i reads o_i, a_i and the 3 nearest UAVs' actions, one network for every UAV's row);
+- MATD3 with eq. 4's policy gradient (``policy_gradient="replayed"``), MATD3 with ``critic_inputs="nearest"``
+  (critic i reads o_i, a_i and the 3 nearest UAVs' actions, one network for every UAV's row), and MATD3 with
+  ``uav_penalty_head=30`` (a second Q head per UAV for the UAV-UAV penalty; ``stapp train``'s matd3 default);
 - per-agent-loop MADDPG and MATD3 written here: the losses and update of eqs. 3-4 with one actor and one (or two)
   critic modules per agent and a Python loop over agents, the way MADDPG is usually written (Lowe et al.'s model:
   the same model as "separate networks"): MADDPG's and MATD3's (eq. 4), and MATD3's with the joint policy
@@ -150,7 +151,8 @@ SEPARATE = " (separate networks)"
 SEPARATE_CRITICS = " (separate critics)"
 EQ4 = " (eq. 4)"
 NEAREST = " (nearest critic)"
-VARIANTS = (SEPARATE, SEPARATE_CRITICS, EQ4, NEAREST)
+HEAD = " (UAV-UAV head)"
+VARIANTS = (SEPARATE, SEPARATE_CRITICS, EQ4, NEAREST, HEAD)
 
 
 def build(name: str, n_uavs: int, critic_hidden: list[int]):
@@ -179,6 +181,8 @@ def build(name: str, n_uavs: int, critic_hidden: list[int]):
         common.update(policy_gradient="replayed")
     if name.endswith(NEAREST):
         common.update(critic_inputs="nearest")
+    if name.endswith(HEAD):
+        common.update(uav_penalty_head=30.0)
     model = algorithm("MlpPolicy", env, **common)
     model.learn(env.num_envs * 300)  # fill the buffer, warm up
     model.set_logger(configure(None, [""]))
@@ -261,6 +265,7 @@ def main() -> None:
             "matd3" + SEPARATE_CRITICS,
             "matd3" + EQ4,
             "matd3" + NEAREST,
+            "matd3" + HEAD,
         )
         models = {name: build(name, n_uavs, critic_hidden) for name in names}
         obs_dim = models["maddpg"].observation_space.shape[0]
@@ -289,7 +294,10 @@ def main() -> None:
         for name, update in updates.items():
             steps = f"{env_rate[name]:.0f}" if name in env_rate else "-"
             ratio = f"{env_rate[name] / env_rate['td3']:.2f}x" if name in env_rate else "-"
-            reference = f"per-agent loop ({name.removesuffix(SEPARATE).removesuffix(SEPARATE_CRITICS)})"
+            # the loop of the same maths; the UAV-UAV head's is the plain MATD3's (its extra head is ours alone)
+            reference = (
+                f"per-agent loop ({name.removesuffix(SEPARATE).removesuffix(SEPARATE_CRITICS).removesuffix(HEAD)})"
+            )
             loop_ratio = "-"
             if reference in update_rate:
                 ratios = paired_ratios(update, updates[reference], 10, pairs)

@@ -130,7 +130,8 @@ class TrainConfig:
     uav_penalty_head: float | None = option(
         None,
         "the critics fit the reward's UAV-UAV penalty r2 in a head of their own, on targets this many times r2, and"
-        " count it divided by this, so the objective stays the reward's (None: one head) (maddpg/matd3)",
+        " count it divided by this, so the objective stays the reward's (0: one head; None: the algorithm's own, 30"
+        " for matd3 and 0 for maddpg) (maddpg/matd3)",
     )
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
     torch_threads: int = option(
@@ -186,10 +187,10 @@ class TrainConfig:
             raise ValueError(f"critic_learning_rate: {self.algo} uses one learning rate; set learning_rate")
         if self.critic_inputs != "joint" and self.algo in ("td3", "ddpg"):
             raise ValueError(f"critic_inputs: {self.algo}'s critic reads one UAV's row; only 'joint' applies")
-        if self.uav_penalty_head is not None and self.algo in ("td3", "ddpg"):
+        if self.uav_penalty_head is not None and not 0 <= self.uav_penalty_head < np.inf:
+            raise ValueError(f"uav_penalty_head: expected None or a finite number >= 0, got {self.uav_penalty_head}")
+        if self.uav_penalty_head and self.algo in ("td3", "ddpg"):
             raise ValueError(f"uav_penalty_head: {self.algo}'s critic is SB3's, with one head")
-        if self.uav_penalty_head is not None and not 0 < self.uav_penalty_head < np.inf:
-            raise ValueError(f"uav_penalty_head: expected None or a finite number > 0, got {self.uav_penalty_head}")
         if self.actor_agent_index is not None and (self.algo in ("td3", "ddpg") or not self.share_actor):
             raise ValueError(
                 "actor_agent_index: only the shared actor of maddpg/matd3 reads an index (td3/ddpg's never does)"
@@ -261,6 +262,17 @@ RESUMABLE = (
 )
 
 
+# stapp train's uav_penalty_head where the config leaves it None: the UAV-UAV collisions of MATD3 at N = 3 halve
+# with it (docs/results/learning_n3d2.md, first section); MADDPG stays the paper's algorithm.
+UAV_PENALTY_HEADS = {"matd3": 30.0}
+
+
+def uav_penalty_head(config: TrainConfig) -> float | None:
+    """The multi-agent algorithms' ``uav_penalty_head``: the config's, else the algorithm's own; 0 is none."""
+    scale = UAV_PENALTY_HEADS.get(config.algo, 0.0) if config.uav_penalty_head is None else config.uav_penalty_head
+    return scale or None
+
+
 def policy_net_arch(config: TrainConfig) -> list[int] | dict[str, list[int]]:
     """``net_arch`` of the policy: one list for actors and critics, or SB3's ``{"pi": ..., "qf": ...}``."""
     if config.critic_net_arch is None:
@@ -295,7 +307,7 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         share_actor=config.share_actor,
         share_critic=config.share_critic,
         critic_inputs=config.critic_inputs,
-        uav_penalty_head=config.uav_penalty_head,
+        uav_penalty_head=uav_penalty_head(config),
     )
     if config.policy_gradient is not None:  # None: the algorithm's own default (a resumed run keeps its own)
         multi_agent.update(policy_gradient=config.policy_gradient)

@@ -260,7 +260,16 @@ def test_critic_inputs_reach_the_multi_agent_algorithms():
 def test_uav_penalty_head_reaches_the_multi_agent_algorithms():
     config = training.TrainConfig(algo="maddpg", uav_penalty_head=30.0)
     assert training.algorithm_keywords(config)["uav_penalty_head"] == 30.0
-    assert "uav_penalty_head" not in training.algorithm_keywords(replace(config, algo="td3", uav_penalty_head=None))
+    # None: the algorithm's own, a head of 30 for matd3 and none for maddpg; 0: none
+    assert training.algorithm_keywords(replace(config, uav_penalty_head=None))["uav_penalty_head"] is None
+    assert training.algorithm_keywords(replace(config, algo="matd3", uav_penalty_head=None))["uav_penalty_head"] == 30
+    assert training.algorithm_keywords(replace(config, algo="matd3", uav_penalty_head=0))["uav_penalty_head"] is None
+    for algo in ("td3", "ddpg"):
+        for off in (None, 0):
+            assert "uav_penalty_head" not in training.algorithm_keywords(
+                replace(config, algo=algo, uav_penalty_head=off)
+            )
+        training.TrainConfig(algo=algo, uav_penalty_head=0).validate()  # 0 is what td3's critic has
 
 
 def test_actor_agent_index_reaches_the_multi_agent_policy_only():
@@ -291,7 +300,7 @@ def test_actor_agent_index_reaches_the_multi_agent_policy_only():
         ({"n_uavs": 0}, "n_uavs"),
         ({"uav_penalty_weight": -1}, "uav_penalty_weight: expected a non-negative number"),
         ({"uav_penalty_head": 10, "algo": "td3"}, "uav_penalty_head: td3's critic is SB3's, with one head"),
-        ({"uav_penalty_head": 0}, r"uav_penalty_head: expected None or a finite number > 0, got 0"),
+        ({"uav_penalty_head": -1}, r"uav_penalty_head: expected None or a finite number >= 0, got -1"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),
