@@ -207,8 +207,9 @@ class CriticHeads(nn.Module):
 
     With ``uav_penalty_head = s`` every Q-value is Q = Q_rest + Q_uav / s: head 0 learns the return of the reward
     less its UAV-UAV penalty r2 (``infos["r2"]``), head 1 the return of s * r2, each on its own TD target. The sum
-    is the return of the reward itself, so the actors ascend the same objective; the UAV-UAV head is fitted at s
-    times its scale, where one head would fit r2's share (0.05-0.09% of the return) within the error of the rest.
+    is the return of the reward itself, so the actors ascend the same objective; what changes is the fit: r2 is
+    0.05-0.09% of the return, which one head fits within the error it has on the rest, where a head of its own
+    fits it s times larger (at N = 3 the UAVs then collide half as often, ``docs/results/learning_n3d2.md``).
     """
 
     head_weights: th.Tensor
