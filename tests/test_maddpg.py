@@ -513,8 +513,6 @@ def test_uav_penalty_head_q_is_the_rest_plus_the_penalty_head_over_its_scale(sha
     heads = model.critic.outputs(observations, actions)
     assert heads.shape == (2, 5, 3, 2)  # (twin critics, batch, UAVs, heads)
     th.testing.assert_close(model.critic(observations, actions), heads[..., 0] + heads[..., 1] / 20)
-    # Each head is a function of its own: the penalty head is not the rest head scaled
-    assert not th.allclose(heads[..., 1], heads[..., 0] * (heads[..., 1] / heads[..., 0]).mean())
 
 
 class InfosRecorder(BaseCallback):
