@@ -12,9 +12,10 @@ from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
+from torch import nn
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env, mutapp_v0
-from stapp_sb3.maddpg.policies import FUSED_ADAM, optimizer_step
+from stapp_sb3.maddpg.policies import FUSED_ADAM, NarrowBaddbmm, StackedMLP, optimizer_step
 
 ALGORITHMS = [MADDPG, MATD3, TD3, DDPG]
 SMALL = dict(learning_starts=60, batch_size=16, buffer_size=2_000, policy_kwargs={"net_arch": [16, 16]}, seed=0)
@@ -427,6 +428,45 @@ def test_optimizer_step_runs_the_optimizers_hooks():
         net(th.ones(4, 3)).sum().backward()
         optimizer_step(optimizer)
     assert seen == [True, True, True]
+
+
+@pytest.mark.parametrize(
+    ("members", "fan_in", "fan_out", "shared_inputs"), [(1, 6, 2, False), (2, 5, 4, True), (3, 4, 15, False)]
+)
+def test_narrow_baddbmm_is_baddbmm_with_the_same_gradients(members, fan_in, fan_out, shared_inputs):
+    generator = th.Generator().manual_seed(0)
+
+    def draw(*shape):
+        return th.randn(*shape, dtype=th.float64, generator=generator, requires_grad=True)
+
+    bias, weight = draw(members, 1, fan_out), draw(members, fan_in, fan_out)
+    source = draw(1 if shared_inputs else members, 7, fan_in)
+    inputs = source.expand(members, -1, -1)  # the critics' layout: one input batch for every member
+    assert th.autograd.gradcheck(
+        lambda b, x, w: NarrowBaddbmm.apply(b, x.expand(members, -1, -1), w), (bias, source, weight)
+    )
+    upstream = th.randn(members, 7, fan_out, dtype=th.float64, generator=generator)
+    expected = th.baddbmm(bias, inputs, weight)
+    expected_grads = th.autograd.grad(expected, (bias, source, weight), upstream)
+    got = NarrowBaddbmm.apply(bias, inputs, weight)
+    th.testing.assert_close(got, expected)
+    for got_grad, expected_grad in zip(th.autograd.grad(got, (bias, source, weight), upstream), expected_grads):
+        th.testing.assert_close(got_grad, expected_grad)
+
+
+def test_stacked_mlp_sends_only_narrow_layers_through_narrow_baddbmm():
+    net = StackedMLP(2, 9, [16, 12], 5, nn.ReLU, False)
+    assert net.narrow == (False, True, True)  # fan_out 16 stays with baddbmm; 12 and 5 go through NarrowBaddbmm
+    inputs = th.randn(2, 11, 9)
+    outputs = net(inputs)
+    outputs.sum().backward()
+    grads = [parameter.grad.clone() for parameter in net.parameters()]
+    net.zero_grad()
+    net.narrow = (False, False, False)
+    th.testing.assert_close(net(inputs), outputs)
+    net(inputs).sum().backward()
+    for parameter, grad in zip(net.parameters(), grads):
+        th.testing.assert_close(parameter.grad, grad)
 
 
 def test_joint_samples_keep_each_step_and_sub_env_together():

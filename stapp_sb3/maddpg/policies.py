@@ -76,6 +76,30 @@ def optimizer_step(optimizer: th.optim.Optimizer) -> None:
         )
 
 
+class NarrowBaddbmm(th.autograd.Function):
+    """``th.baddbmm(bias, inputs, weight)`` for a weight (members, fan_in, fan_out) with a few output columns,
+    through the matmuls that stay fast there. With 2-15 columns, MKL's kernels for ``inputs @ weight`` and for
+    autograd's weight gradient ``inputs^T @ grad`` (an output of fan_in x fan_out) ran 3-10x slower here than for
+    the same products with the narrow side first (AMD EPYC, torch 2.13's MKL; ``docs/benchmarks.md``): the
+    forward reads the weight transposed in memory, the backward computes ``(grad^T @ inputs)^T``. Same maths; the
+    sums run in another order, so results agree to float rounding. Shapes: bias (members, 1, fan_out), inputs
+    (members, batch, fan_in) -> (members, batch, fan_out)."""
+
+    @staticmethod
+    def forward(ctx: Any, bias: th.Tensor, inputs: th.Tensor, weight: th.Tensor) -> th.Tensor:
+        ctx.save_for_backward(inputs, weight)
+        return th.baddbmm(bias, inputs, weight.transpose(1, 2).contiguous().transpose(1, 2))
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor | None, ...]:
+        inputs, weight = ctx.saved_tensors
+        needs_bias, needs_inputs, needs_weight = ctx.needs_input_grad
+        grad_bias = grad.sum(1, keepdim=True) if needs_bias else None
+        grad_inputs = th.bmm(grad, weight.transpose(1, 2)) if needs_inputs else None
+        grad_weight = th.bmm(grad.transpose(1, 2), inputs).transpose(1, 2).contiguous() if needs_weight else None
+        return grad_bias, grad_inputs, grad_weight
+
+
 class StackedMLP(nn.Module):
     """``n_members`` MLPs of one shape evaluated together: (n_members, batch, in) -> (n_members, batch, out)."""
 
@@ -102,6 +126,7 @@ class StackedMLP(nn.Module):
         # The Parameter objects stay the same through optimizers, polyak, load_state_dict and .to() (not through
         # load_state_dict(assign=True), which this package does not use).
         self.layers = tuple(zip(self.weights, self.biases))
+        self.narrow = tuple(1 < fan_out < 16 for fan_out in sizes[1:])  # layers that go through NarrowBaddbmm
 
     def forward(
         self, inputs: th.Tensor, members: slice = slice(None), start: int = 0, stop: int | None = None
@@ -116,7 +141,9 @@ class StackedMLP(nn.Module):
             if not every:
                 bias, weight = bias[members], weight[members]
             # (members, batch, fan_in) @ (members, fan_in, fan_out)
-            hidden = th.baddbmm(bias, hidden, weight)
+            hidden = (
+                NarrowBaddbmm.apply(bias, hidden, weight) if self.narrow[layer] else th.baddbmm(bias, hidden, weight)
+            )
             if layer < last:
                 hidden = self.activate(hidden)
         return th.tanh(hidden) if self.squash_output and stop is None else hidden
