@@ -79,10 +79,11 @@ def optimizer_step(optimizer: th.optim.Optimizer) -> None:
 class NarrowBaddbmm(th.autograd.Function):
     """``th.baddbmm(bias, inputs, weight)`` for a weight (members, fan_in, fan_out) with a few output columns,
     through the matmuls that stay fast there. With 2-15 columns, MKL's kernels for ``inputs @ weight`` and for
-    autograd's weight gradient ``inputs^T @ grad`` (an output of fan_in x fan_out) ran 3-10x slower here than for
-    the same products with the narrow side first (AMD EPYC, torch 2.13's MKL; ``docs/benchmarks.md``): the
-    forward reads the weight transposed in memory, the backward computes ``(grad^T @ inputs)^T``. Same maths; the
-    sums run in another order, so results agree to float rounding. Shapes: bias (members, 1, fan_out), inputs
+    autograd's weight gradient ``inputs^T @ grad`` (an output of fan_in x fan_out) are slow on this machine (AMD
+    EPYC, torch 2.13's MKL) where the same products with the narrow side first are not: the forward reads the
+    weight transposed in memory, the backward computes ``(grad^T @ inputs)^T``. The actors' output layer at N = 5
+    runs forward and backward 2.6x faster so (``benchmarks/narrow_layers.py``, ``docs/benchmarks.md``). Same maths;
+    the sums run in another order, so results agree to float rounding. Shapes: bias (members, 1, fan_out), inputs
     (members, batch, fan_in) -> (members, batch, fan_out)."""
 
     @staticmethod
