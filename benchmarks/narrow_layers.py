@@ -120,13 +120,13 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for n_uavs in args.n_uavs:
         for algorithm in (MATD3, MADDPG):
-            shipped, reference = build(algorithm, n_uavs), build(algorithm, n_uavs)
-            plain(reference)
-            rates: dict[str, list[float]] = {"shipped": [], "plain": []}
+            models = {"shipped": build(algorithm, n_uavs), "plain": build(algorithm, n_uavs)}
+            plain(models["plain"])
+            rates: dict[str, list[float]] = {name: [] for name in models}
             for pair in range(args.pairs):
                 order = ("shipped", "plain") if pair % 2 == 0 else ("plain", "shipped")
                 for name in order:
-                    rates[name].append(updates_per_second(shipped if name == "shipped" else reference, 10))
+                    rates[name].append(updates_per_second(models[name], 10))
             ratios = np.array(rates["shipped"]) / np.array(rates["plain"])
             low, middle, high = np.percentile(ratios, [25, 50, 75])
             print(
