@@ -1,9 +1,10 @@
 """Layers with a few output columns: ``th.baddbmm`` against ``NarrowBaddbmm``, and what it does to a whole update.
 
 1. For each narrow layer of the MADDPG/MATD3 updates (the actors' 2 action outputs over batch * N rows, the
-   critics' N or 2N Q outputs over the batch, twin or first critic only): microseconds of the forward alone and of
-   forward + backward (gradients for the inputs, the weight and the bias), plain ``th.baddbmm`` and
-   ``NarrowBaddbmm``, interleaved repeats, medians.
+   critics' N or 2N Q outputs over the batch, twin or first critic only): microseconds of the forward alone
+   without autograd (as the target passes run it: ``NarrowBaddbmm.product``) and of forward + backward (gradients
+   for the inputs, the weight and the bias), plain ``th.baddbmm`` and ``NarrowBaddbmm``, interleaved repeats,
+   medians.
 2. ``train(1, 256)`` of MATD3 and MADDPG on their defaults with the narrow layers as shipped, over the same model
    with every layer on plain ``th.baddbmm`` (``StackedMLP.narrow`` off): the median (quartiles) of ``--pairs``
    ratios of updates/s, each of two blocks of 10 updates timed back to back.
@@ -49,7 +50,8 @@ def time_layer(members: int, rows: int, fan_out: int, repeats: int) -> dict[str,
     weight = th.randn(members, HIDDEN, fan_out, requires_grad=True)
     bias = th.randn(members, 1, fan_out, requires_grad=True)
     upstream = th.randn(members, rows, fan_out)
-    layers = {"baddbmm": th.baddbmm, "NarrowBaddbmm": NarrowBaddbmm.apply}
+    # (the forward without autograd, the one with it) of each
+    layers = {"baddbmm": (th.baddbmm, th.baddbmm), "NarrowBaddbmm": (NarrowBaddbmm.product, NarrowBaddbmm.apply)}
 
     def forward(layer):
         with th.no_grad():
@@ -60,8 +62,8 @@ def time_layer(members: int, rows: int, fan_out: int, repeats: int) -> dict[str,
 
     times: dict[str, list[float]] = {f"{name} {kind}": [] for name in layers for kind in ("fwd", "fwd+bwd")}
     for _ in range(repeats):
-        for name, layer in layers.items():
-            times[f"{name} fwd"].append(microseconds(lambda layer=layer: forward(layer), 50))
+        for name, (product, layer) in layers.items():
+            times[f"{name} fwd"].append(microseconds(lambda product=product: forward(product), 50))
             times[f"{name} fwd+bwd"].append(microseconds(lambda layer=layer: forward_backward(layer), 50))
     return {name: statistics.median(values) for name, values in times.items()}
 

@@ -459,10 +459,14 @@ def test_stacked_mlp_sends_only_narrow_layers_through_narrow_baddbmm():
     assert net.narrow == (False, True, True)  # fan_out 16 stays with baddbmm; 12 and 5 go through NarrowBaddbmm
     inputs = th.randn(2, 11, 9)
     outputs = net(inputs)
+    assert type(outputs.grad_fn).__name__ == "NarrowBaddbmmBackward"  # the output layer's node
+    with th.no_grad():  # the targets' passes: the same product without the Function
+        th.testing.assert_close(net(inputs), outputs.detach())
     outputs.sum().backward()
     grads = [parameter.grad.clone() for parameter in net.parameters()]
     net.zero_grad()
     net.narrow = (False, False, False)
+    assert type(net(inputs).grad_fn).__name__ == "BaddbmmBackward0"
     th.testing.assert_close(net(inputs), outputs)
     net(inputs).sum().backward()
     for parameter, grad in zip(net.parameters(), grads):

@@ -89,6 +89,12 @@ class NarrowBaddbmm(th.autograd.Function):
     @staticmethod
     def forward(ctx: Any, bias: th.Tensor, inputs: th.Tensor, weight: th.Tensor) -> th.Tensor:
         ctx.save_for_backward(inputs, weight)
+        return NarrowBaddbmm.product(bias, inputs, weight)
+
+    @staticmethod
+    def product(bias: th.Tensor, inputs: th.Tensor, weight: th.Tensor) -> th.Tensor:
+        """The forward alone, for passes without autograd (the targets'): the Function's own call costs more than
+        the layer at small batches."""
         return th.baddbmm(bias, inputs, weight.transpose(1, 2).contiguous().transpose(1, 2))
 
     @staticmethod
@@ -142,9 +148,12 @@ class StackedMLP(nn.Module):
             if not every:
                 bias, weight = bias[members], weight[members]
             # (members, batch, fan_in) @ (members, fan_in, fan_out)
-            hidden = (
-                NarrowBaddbmm.apply(bias, hidden, weight) if self.narrow[layer] else th.baddbmm(bias, hidden, weight)
-            )
+            if not self.narrow[layer]:
+                hidden = th.baddbmm(bias, hidden, weight)
+            elif th.is_grad_enabled():
+                hidden = NarrowBaddbmm.apply(bias, hidden, weight)
+            else:
+                hidden = NarrowBaddbmm.product(bias, hidden, weight)
             if layer < last:
                 hidden = self.activate(hidden)
         return th.tanh(hidden) if self.squash_output and stop is None else hidden
