@@ -41,6 +41,7 @@ SERIALIZED = ":serialized:"
 ALGORITHM_BY_POLICY_MODULE = {
     "stable_baselines3.td3.policies": "stable_baselines3:TD3",
     "stapp_sb3.maddpg.policies": "stapp_sb3.maddpg:MADDPG",
+    "stapp_sb3.maddpg.entity": "stapp_sb3.maddpg:MADDPG",
 }
 SPACES = ("observation_space", "action_space")
 SCHEDULES = ("lr_schedule", "critic_lr_schedule")
@@ -149,20 +150,21 @@ def _policy_kwargs(path: str | Path, data: dict[str, Any], entry: dict[str, Any]
     return kwargs
 
 
-def _policy_class(path: str | Path, fresh: BaseAlgorithm, entry: dict[str, Any]) -> type:
-    """The algorithm's policy class, if it is the one the JSON names (module, and the class its methods belong to)."""
-    policy_class: type = fresh.policy_class  # type: ignore[assignment]
+def _policy_class(path: str | Path, algorithm: type[BaseAlgorithm], entry: dict[str, Any]) -> type:
+    """The algorithm's policy class (one of its ``policy_aliases``) that the JSON names: its module, and the class
+    its methods belong to."""
     named = {
         match.group(1)
         for value in entry.values()
         if isinstance(value, str) and (match := _FUNCTION_OF_CLASS.match(value))
     }
-    if entry.get("__module__") != policy_class.__module__ or (named and policy_class.__name__ not in named):
-        found = f"{entry.get('__module__')}.{'/'.join(sorted(named)) or '?'}"
-        raise ValueError(
-            f"{path}: policy class {found}, stapp_sb3 loads {policy_class.__module__}.{policy_class.__name__}"
-        )
-    return policy_class
+    policy_classes: list[type] = list(dict.fromkeys(algorithm.policy_aliases.values()))
+    for policy_class in policy_classes:
+        if entry.get("__module__") == policy_class.__module__ and (not named or policy_class.__name__ in named):
+            return policy_class
+    found = f"{entry.get('__module__')}.{'/'.join(sorted(named)) or '?'}"
+    loadable = ", ".join(f"{policy_class.__module__}.{policy_class.__name__}" for policy_class in policy_classes)
+    raise ValueError(f"{path}: policy class {found}, stapp_sb3 loads {loadable}")
 
 
 def custom_objects(path: str | Path, algorithm: type[BaseAlgorithm], data: dict[str, Any]) -> dict[str, Any]:
@@ -179,7 +181,7 @@ def custom_objects(path: str | Path, algorithm: type[BaseAlgorithm], data: dict[
     objects: dict[str, Any] = {}
     for key in serialized:
         if key == "policy_class":
-            objects[key] = _policy_class(path, fresh, data[key])
+            objects[key] = _policy_class(path, algorithm, data[key])
         elif key == "policy_kwargs":
             objects[key] = _policy_kwargs(path, data, data[key])
         elif key in SPACES:

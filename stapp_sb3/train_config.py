@@ -11,6 +11,7 @@ from typing import Any
 from stapp_sb3.config import config_from_dict, load_yaml, option
 
 ALGORITHMS = ("td3", "ddpg", "maddpg", "matd3")
+POLICIES = {"mlp": "MlpPolicy", "entity": "EntityPolicy"}  # --policy: the algorithm's policy alias
 ENV_FIELDS = (
     "n_uavs",
     "n_targets",
@@ -102,6 +103,19 @@ class TrainConfig:
     share_critic: bool = option(
         True, "one critic trunk for all UAVs with a Q head per UAV, else one per UAV (maddpg/matd3)"
     )
+    policy: str = option(
+        "mlp",
+        "the networks: mlp (MLPs over flat observations) or entity (one actor over the sets of targets, UAVs and"
+        " threats, with a learned assignment, that flies any N; maddpg/matd3, spec observations)",
+        tuple(POLICIES),
+    )
+    imitation_rounds: int = option(
+        0, "before RL, rounds of DAgger imitating the classical planner (entity policy only; 0: none)"
+    )
+    imitation_episodes: int = option(100, "episodes flown per imitation round, N drawn from imitation_n_uavs")
+    imitation_gradient_steps: int = option(1000, "gradient steps per imitation round")
+    imitation_n_uavs: list[int] = option([3, 4, 5, 6, 7, 8, 9, 10], "the N of the imitation episodes")
+    imitation_n_threats: list[int] = option([2, 4], "the threat counts of the imitation episodes")
     uav_penalty_head: float | None = option(
         None,
         "the critics fit the reward's UAV-UAV penalty r2 in a head of their own, on targets this many times r2, and"
@@ -131,7 +145,8 @@ class TrainConfig:
     def validate(self) -> None:
         positive = (
             "n_envs",
-            "total_timesteps",
+            "imitation_episodes",
+            "imitation_gradient_steps",
             "buffer_size",
             "batch_size",
             "train_freq",
@@ -142,7 +157,23 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if self.total_timesteps < (0 if self.imitation_rounds else 1):
+            raise ValueError(f"total_timesteps: expected >= 1 (>= 0 after imitation), got {self.total_timesteps}")
+        if self.policy == "entity":
+            if self.algo not in ("maddpg", "matd3"):
+                raise ValueError(f"policy: the entity policy is maddpg/matd3's, not {self.algo}'s")
+            if self.observation_encoding != "spec":
+                raise ValueError(
+                    "policy: the entity policy reads the env's own observations; set observation_encoding spec"
+                )
+        if self.imitation_rounds and self.policy != "entity":
+            raise ValueError("imitation_rounds: only the entity policy imitates (it flies every N of the teacher's)")
+        for name in ("imitation_n_uavs", "imitation_n_threats"):
+            counts = getattr(self, name)
+            if not counts or min(counts) < (1 if name == "imitation_n_uavs" else 0):
+                raise ValueError(f"{name}: expected one or more counts, got {counts}")
         for name in (
+            "imitation_rounds",
             "episodes",
             "convergence_episodes",
             "num_cpus",

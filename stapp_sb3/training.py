@@ -12,6 +12,7 @@ kill leaves the previous version.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import pickle
@@ -42,7 +43,7 @@ from stapp_sb3.atomic_write import atomic_path, write_json_atomic, write_text_at
 from stapp_sb3.config import config_table, save_yaml
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
-from stapp_sb3.train_config import TrainConfig, env_name, load_train_config
+from stapp_sb3.train_config import POLICIES, TrainConfig, env_name, load_train_config
 from stapp_sb3.training_episodes import TrainingEpisodes
 from stapp_sb3.vec import make_vec_env
 from stapp_sb3.version import __version__
@@ -140,15 +141,15 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
 
 def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
     """The algorithm of ``config.algo`` on ``env``; its replay buffer no larger than the budget needs."""
-    if config.total_timesteps <= config.learning_starts:
+    if 0 < config.total_timesteps <= config.learning_starts:
         warnings.warn(
             f"total_timesteps {config.total_timesteps} <= learning_starts {config.learning_starts}: the run takes"
             " random actions only and learns nothing (lower --learning-starts or raise --total-timesteps)",
             stacklevel=2,
         )
     keywords = algorithm_keywords(config)
-    keywords["buffer_size"] = min(config.buffer_size, config.total_timesteps)  # rows: never more than it will hold
-    model = algorithm_class(config.algo)("MlpPolicy", env, **keywords)
+    keywords["buffer_size"] = max(min(config.buffer_size, config.total_timesteps), 1)  # never more than it will hold
+    model = algorithm_class(config.algo)(POLICIES[config.policy], env, **keywords)
     # Saved with the model (SB3 keeps instance attributes in its zip), read back by stapp_sb3.policy.model_policy.
     model.env_config = dict(config.env_kwargs)  # type: ignore[attr-defined]  # what stapp evaluate/record fly it on
     model.observation_encoding = config.observation_encoding  # type: ignore[attr-defined]
@@ -588,6 +589,33 @@ def resume_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorit
     return model
 
 
+def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) -> None:
+    """DAgger from the classical planner into the entity actor (``stapp_sb3.imitation``), before any RL; its
+    record per round in ``run_dir/imitation.json``. The target actor starts as the imitated one."""
+    from stapp_sb3.imitation import ImitationConfig, imitate
+    from stapp_sb3.maddpg.entity import EntityPolicy
+
+    policy = model.policy
+    if not isinstance(policy, EntityPolicy):
+        raise ValueError(f"imitation_rounds: the model's policy is {type(policy).__name__}, not the entity policy")
+
+    imitation = ImitationConfig(
+        rounds=config.imitation_rounds,
+        episodes_per_round=config.imitation_episodes,
+        gradient_steps_per_round=config.imitation_gradient_steps,
+        n_uavs=tuple(config.imitation_n_uavs),
+        n_threats=tuple(config.imitation_n_threats),
+    )
+    env_kwargs = {key: value for key, value in config.env_kwargs.items() if key not in ("n_uavs", "n_threats")}
+    history = imitate(policy.actor, imitation, env_kwargs, config.seed, print if config.verbose else _quiet)
+    policy.actor_target.load_state_dict(policy.actor.state_dict())
+    write_json_atomic(run_dir / "imitation.json", {"config": dataclasses.asdict(imitation), "rounds": history})
+
+
+def _quiet(message: str) -> None:
+    pass
+
+
 def start_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorithm:
     model = build_model(config, env)
     save_yaml(run_dir / "config.yaml", config)
@@ -651,17 +679,26 @@ def train(
         callbacks.append(WallTimeLimitCallback(config.time_limit))
     if config.episodes:
         callbacks.append(TrainingEpisodes(config.episodes, config.n_uavs, config.convergence_episodes))
+    if config.imitation_rounds and not resume:
+        imitate_teacher(model, config, run_dir)
+        started = CallbackList(callbacks)  # as learn() starts them, for the records of the imitated actor
+        started.init_callback(model)
+        started.on_training_start({}, {})
+        if config.eval_freq:
+            evaluation.evaluate_now()
+        checkpoints.save_now()  # a resume starts after the imitation
     remaining = max(config.total_timesteps - model.num_timesteps, 0) if resume else config.total_timesteps
     interrupted_by = None
     with sigterm.installed():
         try:
-            model.learn(
-                remaining,
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=not resume,
-                progress_bar=config.progress_bar,
-                log_interval=10 * env.num_envs,  # SB3 counts episodes per row: dump every 10 rounds of all sub-envs
-            )
+            if remaining:
+                model.learn(
+                    remaining,
+                    callback=CallbackList(callbacks),
+                    reset_num_timesteps=not resume,
+                    progress_bar=config.progress_bar,
+                    log_interval=10 * env.num_envs,  # SB3 counts episodes per row: every 10 rounds of all sub-envs
+                )
         except KeyboardInterrupt:
             interrupted_by = "SIGINT"
         except Terminated:

@@ -18,6 +18,7 @@ from threadpoolctl import ThreadpoolController
 from torch.nn import functional as F
 
 from stapp_sb3.maddpg.buffers import JointReplayBuffer, JointReplayBufferSamples
+from stapp_sb3.maddpg.entity import EntityPolicy
 from stapp_sb3.maddpg.policies import (
     CentralizedCritic,
     MADDPGPolicy,
@@ -88,7 +89,7 @@ class MADDPG(OffPolicyAlgorithm):
     :param _init_setup_model: build the networks now
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "EntityPolicy": EntityPolicy}
     policy: MADDPGPolicy
     actor: MultiAgentActor
     actor_target: MultiAgentActor

@@ -457,7 +457,6 @@ class MADDPGPolicy(BasePolicy):
         self.n_critics = n_critics
         self.critic_lr_schedule = critic_lr_schedule
         obs_dim, action_dim = observation_space.shape[0], action_space.shape[0]
-        actor_args = (n_agents, obs_dim, action_dim, actor_arch, activation_fn, share_actor, actor_agent_index)
         critic_args = (
             n_agents,
             obs_dim,
@@ -468,8 +467,7 @@ class MADDPGPolicy(BasePolicy):
             n_critics,
             reward_term_scale,
         )
-        self.actor = MultiAgentActor(*actor_args)
-        self.actor_target = MultiAgentActor(*actor_args)
+        self.actor, self.actor_target = self.make_actors(action_dim, actor_arch)
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.critic = CentralizedCritic(*critic_args)
         self.critic_target = CentralizedCritic(*critic_args)
@@ -483,6 +481,12 @@ class MADDPGPolicy(BasePolicy):
             self.critic.parameters(), lr=(critic_lr_schedule or lr_schedule)(1), **self.optimizer_kwargs
         )
         self.set_training_mode(False)
+
+    def make_actors(self, action_dim: int, actor_arch: list[int]) -> tuple[Any, Any]:
+        """The actor and its target (weights copied after): ``MultiAgentActor``; other policies build others."""
+        obs_dim = int(np.prod(self.observation_space.shape or ()))
+        args = (self.n_agents, obs_dim, action_dim, actor_arch, self.activation_fn, self.share_actor)
+        return MultiAgentActor(*args, self.actor_agent_index), MultiAgentActor(*args, self.actor_agent_index)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -45,6 +45,9 @@ class ClassicalPlanner:
     :param separation_rounds: rounds of pairwise repulsion per step
     :param arrival_radius: a UAV stops this close to its target's centre (inside the target radius)
     :param assignment_bonus: path length by which a new assignment must beat the previous step's to replace it
+
+    After ``act``, ``assignment`` (n_uavs,) holds each UAV's target (-1: none): the next step's incumbent, and the
+    label a student learns the assignment from (``stapp_sb3.imitation``).
     """
 
     def __init__(
@@ -80,16 +83,17 @@ class ClassicalPlanner:
         threats_start = 4 + 2 * n_targets + 2 * (n_uavs - 1)
         self._threats_at = slice(threats_start, threats_start + 2 * n_threats)
         self._previous_targets: np.ndarray | None = None
-        self._previous_assignment = np.full(n_uavs, -1)
+        self.assignment = np.full(n_uavs, -1)
 
     @classmethod
-    def for_env(cls, env: Any) -> ClassicalPlanner:
-        """A planner with the geometry of a MUTAPP env (``raw_env``): counts, radii, speed limit, time step."""
-        return cls(env.n_uavs, env.n_targets, env.n_threats, dict(env.sizes), env.max_speed, env.dt)
+    def for_env(cls, env: Any, **margins: Any) -> ClassicalPlanner:
+        """A planner with the geometry of a MUTAPP env (``raw_env``): counts, radii, speed limit, time step;
+        ``margins``: the keyword arguments after ``dt``."""
+        return cls(env.n_uavs, env.n_targets, env.n_threats, dict(env.sizes), env.max_speed, env.dt, **margins)
 
     def reset(self) -> None:
         self._previous_targets = None
-        self._previous_assignment = np.full(self.n_uavs, -1)
+        self.assignment = np.full(self.n_uavs, -1)
 
     def act(self, observations: np.ndarray) -> np.ndarray:
         """(n_uavs, obs_dim) observations -> (n_uavs, 2) actions in the unit disc."""
@@ -107,10 +111,10 @@ class ClassicalPlanner:
         goal_nodes = self.n_uavs + np.arange(self.n_targets)
         distances, next_hops = graph.distances_from(goal_nodes)  # (n_targets, n_nodes) each
         to_goals = distances[:, : self.n_uavs].T  # (n_uavs, n_targets)
-        kept = self._previous_assignment[:, None] == np.arange(self.n_targets)
+        kept = self.assignment[:, None] == np.arange(self.n_targets)
         assigned_uavs, assigned_targets = best_assignment(to_goals - self.assignment_bonus * kept)
-        self._previous_assignment = np.full(self.n_uavs, -1)
-        self._previous_assignment[assigned_uavs] = assigned_targets
+        self.assignment = np.full(self.n_uavs, -1)
+        self.assignment[assigned_uavs] = assigned_targets
 
         # Fly one step, or less on the last stretch: stop arrival_radius short of the goal.
         advance = np.clip(to_goals[assigned_uavs, assigned_targets] - self.arrival_radius, 0.0, self.step_length)

@@ -1,0 +1,195 @@
+"""Imitation of the classical planner by an entity actor, across numbers of UAVs: DAgger (Ross et al. 2011).
+
+The planner is the teacher during training only. Each round flies episodes of MUTAPP layouts with N drawn from
+``n_uavs`` and the threat count from ``n_threats``; an episode is flown by the teacher with probability
+``beta_k = teacher_decay ** k`` (round k; round 0 is the teacher's alone) and by the student otherwise, and in every
+step the teacher labels every UAV's observation with its action and its assigned target (``ClassicalPlanner``,
+replanned along the student's own trajectory). The student (``EntityActor``) is fitted to all labels gathered so far:
+squared error to the teacher's action, plus ``assignment_weight`` times the negative log-likelihood its assignment
+row gives the teacher's target. In flight the student reads only its observation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.maddpg.entity import EntityActor, mutapp_layout
+from stapp_sb3.planners.classical import ClassicalPlanner
+
+
+@dataclasses.dataclass
+class ImitationConfig:
+    """DAgger's settings; ``rounds = 0`` turns it off."""
+
+    rounds: int = 0
+    episodes_per_round: int = 200
+    gradient_steps_per_round: int = 400
+    batch_size: int = 128
+    learning_rate: float = 1e-3
+    assignment_weight: float = 0.1
+    teacher_decay: float = 0.5
+    n_uavs: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
+    n_threats: tuple[int, ...] = (2, 4)
+    teacher_path_margin: float = 0.03
+    teacher_threat_margin: float = 0.005
+    teacher_arrival_radius: float = 0.08
+
+    def __post_init__(self) -> None:
+        for name in ("rounds", "episodes_per_round", "gradient_steps_per_round", "batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < (0 if name == "rounds" else 1):
+                raise ValueError(
+                    f"imitation {name}: expected an integer >= {0 if name == 'rounds' else 1}, got {value!r}"
+                )
+        if not 0 <= self.teacher_decay <= 1:
+            raise ValueError(f"imitation teacher_decay: expected a number in [0, 1], got {self.teacher_decay!r}")
+        for name in ("n_uavs", "n_threats"):
+            values = tuple(getattr(self, name))
+            if not values or any(
+                not isinstance(value, int) or value < (1 if name == "n_uavs" else 0) for value in values
+            ):
+                raise ValueError(f"imitation {name}: expected one or more counts, got {values!r}")
+            setattr(self, name, values)
+
+
+class _Labels:
+    """The labelled observations of one (N, threats) world: observations (rows, obs_dim), the teacher's actions
+    (rows, 2) and assigned targets (rows,), grown round by round."""
+
+    def __init__(self) -> None:
+        self.chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.tensors: tuple[th.Tensor, th.Tensor, th.Tensor] | None = None
+
+    def add(self, observations: np.ndarray, actions: np.ndarray, targets: np.ndarray) -> None:
+        self.chunks.append((observations, actions, targets))
+        self.tensors = None
+
+    def sample(self, batch_size: int, generator: np.random.Generator) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        if self.tensors is None:
+            self.tensors = tuple(th.as_tensor(np.concatenate(part)) for part in zip(*self.chunks))  # type: ignore[assignment]
+        observations, actions, targets = self.tensors  # type: ignore[misc]
+        rows = th.as_tensor(generator.integers(0, len(targets), batch_size))
+        return observations[rows], actions[rows], targets[rows]
+
+
+def imitate(
+    actor: EntityActor,
+    config: ImitationConfig,
+    env_kwargs: dict[str, Any],
+    seed: int = 0,
+    log: Callable[[str], None] = print,
+) -> list[dict[str, Any]]:
+    """Fit ``actor`` to the classical planner by DAgger (module docstring); returns one record per round (student
+    TCR per N over the round's student episodes, loss, labels, seconds).
+
+    :param env_kwargs: the MUTAPP env's arguments other than the counts (sigma and max_steps do not change what the
+        teacher does; target_speed does)
+    """
+    generator = np.random.default_rng(seed)
+    optimizer = th.optim.Adam(actor.parameters(), lr=config.learning_rate)
+    worlds = [(n, d) for n in config.n_uavs for d in config.n_threats]
+    labels = {world: _Labels() for world in worlds}
+    envs: dict[tuple[int, int], Any] = {}
+    history = []
+    start = time.perf_counter()
+    for round_index in range(config.rounds):
+        beta = config.teacher_decay**round_index
+        completed: dict[int, list[bool]] = {}
+        for _ in range(config.episodes_per_round):
+            world = worlds[generator.integers(len(worlds))]
+            if world not in envs:
+                kwargs: dict[str, Any] = {**env_kwargs, "n_uavs": world[0], "n_threats": world[1], "n_targets": None}
+                envs[world] = raw_env(**kwargs)
+            teacher_flies = bool(generator.random() < beta)
+            teacher = ClassicalPlanner.for_env(
+                envs[world],
+                path_margin=config.teacher_path_margin,
+                threat_margin=config.teacher_threat_margin,
+                arrival_radius=config.teacher_arrival_radius,
+            )
+            observations, actions, targets, complete = _episode(
+                envs[world], teacher, actor, int(generator.integers(2**31)), teacher_flies
+            )
+            labels[world].add(observations, actions, targets)
+            if not teacher_flies:
+                completed.setdefault(world[0], []).append(complete)
+        losses, nlls = [], []
+        actor.train()
+        for _ in range(config.gradient_steps_per_round):
+            loss = th.zeros(())
+            for world in worlds:
+                if not labels[world].chunks:
+                    continue
+                batch_observations, batch_actions, batch_targets = labels[world].sample(config.batch_size, generator)
+                predicted, log_alpha = actor.decide(batch_observations, _layout(world))
+                loss = loss + (predicted - batch_actions).square().sum(-1).mean()
+                assigned = batch_targets >= 0
+                if config.assignment_weight and assigned.any():
+                    nll = -log_alpha[assigned].gather(1, batch_targets[assigned, None]).mean()
+                    loss = loss + config.assignment_weight * nll
+                    nlls.append(nll.item())
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+        actor.eval()
+        record: dict[str, Any] = {
+            "round": round_index,
+            "teacher_share": beta,
+            "labels": sum(len(t) for world in worlds for _, _, t in labels[world].chunks),
+            "loss": float(np.mean(losses)) if losses else None,
+            "assignment_nll": float(np.mean(nlls)) if nlls else None,
+            "student_tcr": {n: float(np.mean(values)) for n, values in sorted(completed.items())},
+            "seconds": round(time.perf_counter() - start, 1),
+        }
+        history.append(record)
+        tcr = ", ".join(f"N={n}: {value:.2f}" for n, value in record["student_tcr"].items()) or "teacher only"
+        nll = "-" if record["assignment_nll"] is None else f"{record['assignment_nll']:.3f}"
+        log(
+            f"imitation round {round_index}: loss {record['loss']:.4f} (assignment NLL {nll}), student TCR {tcr},"
+            f" {record['seconds']} s"
+        )
+    return history
+
+
+def _layout(world: tuple[int, int]) -> Any:
+    n_uavs, n_threats = world
+    return mutapp_layout(4 + 2 * (2 * n_uavs - 1) + 2 * n_threats, n_uavs)
+
+
+def _episode(
+    env: Any, teacher: ClassicalPlanner, actor: EntityActor, seed: int, teacher_flies: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """One episode, labelled by the teacher at every step: (observations (T * N, obs_dim), teacher actions,
+    teacher targets, whether the task was completed)."""
+    layout = _layout((env.n_uavs, env.n_threats))
+    agents = env.possible_agents
+    observations_by_agent, _ = env.reset(seed=seed)
+    seen, taught, assigned = [], [], []
+    complete = False
+    while env.agents:
+        observations = np.stack([observations_by_agent[agent] for agent in agents])
+        teacher_actions = teacher.act(observations)
+        seen.append(observations)
+        taught.append(teacher_actions)
+        assigned.append(teacher.assignment.copy())
+        if teacher_flies:
+            actions = teacher_actions
+        else:
+            with th.no_grad():
+                actions = actor.rows(th.as_tensor(observations), layout).numpy()
+        observations_by_agent, _, _, _, infos = env.step(dict(zip(agents, actions)))
+        complete = bool(infos[agents[0]]["task_complete"])
+    return (
+        np.concatenate(seen).astype(np.float32),
+        np.concatenate(taught).astype(np.float32),
+        np.concatenate(assigned).astype(np.int64),
+        complete,
+    )

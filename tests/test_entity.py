@@ -1,0 +1,144 @@
+"""The entity policy: invariance to the order of entities, one actor for every N, SB3 save/load, bad layouts, and
+imitation of the classical planner (DAgger) through ``stapp train``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch as th
+
+from stapp_sb3 import MATD3, make_vec_env
+from stapp_sb3.imitation import ImitationConfig, imitate
+from stapp_sb3.maddpg.entity import EntityActor, EntityLayout, log_sinkhorn, mutapp_layout
+from stapp_sb3.safe_load import load_model
+
+LAYOUT = EntityLayout(n_goals=5, n_teammates=4, n_obstacles=4)
+
+
+def entity_rows(layout: EntityLayout, rows: int, seed: int = 0) -> th.Tensor:
+    return th.as_tensor(np.random.default_rng(seed).uniform(-1, 1, (rows, layout.obs_dim)), dtype=th.float32)
+
+
+def permuted(observations: th.Tensor, layout: EntityLayout, seed: int = 1) -> th.Tensor:
+    """The same observations with the goals, teammates and obstacles each in a random order."""
+    generator = np.random.default_rng(seed)
+    columns = list(range(4))
+    start = 4
+    for count in (layout.n_goals, layout.n_teammates, layout.n_obstacles):
+        for entity in generator.permutation(count):
+            columns += [start + 2 * entity, start + 2 * entity + 1]
+        start += 2 * count
+    return observations[:, columns]
+
+
+def test_actions_do_not_depend_on_the_order_of_entities():
+    actor = EntityActor(LAYOUT, 2)
+    observations = entity_rows(LAYOUT, 64)
+    with th.no_grad():
+        actions, log_alpha = actor.decide(observations)
+        shuffled, _ = actor.decide(permuted(observations, LAYOUT))
+    np.testing.assert_allclose(actions, shuffled, atol=1e-5)
+    assert not th.allclose(actions[0], actions[1])  # the observations matter
+    np.testing.assert_allclose(log_alpha.exp().sum(-1), 1.0, atol=1e-5)
+
+
+def test_one_actor_flies_any_counts():
+    actor = EntityActor(LAYOUT, 2)
+    for layout in (EntityLayout(3, 2, 2), EntityLayout(10, 9, 4), EntityLayout(1, 0, 0), EntityLayout(2, 4, 0)):
+        actions = actor.rows(entity_rows(layout, 7), layout)
+        assert actions.shape == (7, 2) and actions.abs().max() <= 1
+
+
+def test_sinkhorn_tends_to_the_least_cost_assignment():
+    cost = th.tensor([[[1.0, 0.1, 0.5], [0.2, 0.3, 0.9], [0.4, 0.35, 0.3]]])
+    plan = log_sinkhorn(-cost / 0.01, 50).exp()[0]
+    # least total cost: 0 -> 1, 1 -> 0, 2 -> 2 (0.1 + 0.2 + 0.3), though row 2 alone is cheapest at column 2 too
+    np.testing.assert_allclose(plan, th.eye(3)[[1, 0, 2]], atol=1e-3)
+
+
+def test_bad_layouts_are_refused_with_the_argument_named():
+    with pytest.raises(ValueError, match="n_goals"):
+        EntityLayout(0, 2, 2)
+    with pytest.raises(ValueError, match="entity_layout"):
+        EntityLayout.of([3, 2])
+    with pytest.raises(ValueError, match="size 11"):
+        EntityActor(LAYOUT, 2).rows(th.zeros(3, 11))
+    with pytest.raises(ValueError, match="more goals than agents"):
+        EntityActor(LAYOUT, 2).rows(th.zeros(1, EntityLayout(3, 1, 0).obs_dim), EntityLayout(3, 1, 0))
+    env = make_vec_env(1, 0, 0, n_uavs=3, observation_encoding="spec")
+    with pytest.raises(ValueError, match="entity_layout"):
+        MATD3("EntityPolicy", env, policy_kwargs={"entity_layout": [3, 2, 3]})
+    assert mutapp_layout(4 + 2 * (5 + 4 + 4), 5) == LAYOUT
+
+
+def test_entity_policy_trains_saves_and_loads_without_unpickling(tmp_path):
+    env = make_vec_env(2, 0, 0, n_uavs=3, max_steps=10, observation_encoding="spec")
+    model = MATD3("EntityPolicy", env, learning_starts=40, batch_size=16, buffer_size=500, seed=0)
+    assert model.policy.actor.layout == EntityLayout(3, 2, 2)
+    before = [parameter.clone() for parameter in model.actor.parameters()]
+    model.learn(200)
+    assert any(not th.equal(a, b) for a, b in zip(before, model.actor.parameters()))
+    model.save(tmp_path / "entity.zip")
+    loaded = load_model(tmp_path / "entity.zip")
+    observations = env.reset()
+    np.testing.assert_array_equal(
+        model.predict(observations, deterministic=True)[0], loaded.predict(observations, deterministic=True)[0]
+    )
+
+
+def test_entity_policy_acts_in_a_foreign_env_s_bounds():
+    from unit_box_env import UnitBoxEnv
+
+    env = make_vec_env(2, 0, 0, env_fn=lambda: UnitBoxEnv(n_agents=3))
+    # UnitBoxEnv's 6 columns read as own (4) and one goal (2); what matters here is the action bounds
+    model = MATD3("EntityPolicy", env, learning_starts=10, batch_size=8, policy_kwargs={"entity_layout": [1, 0, 0]})
+    model.learn(60)
+    actions, _ = model.predict(env.reset(), deterministic=True)
+    assert actions.min() >= 0 and actions.max() <= 1
+
+
+def test_imitation_brings_the_student_to_the_teacher():
+    th.manual_seed(0)
+    actor = EntityActor(EntityLayout(3, 2, 2), 2)
+    config = ImitationConfig(rounds=2, episodes_per_round=20, gradient_steps_per_round=150, n_uavs=(3,), n_threats=(2,))
+    history = imitate(actor, config, {}, seed=0, log=lambda message: None)
+    assert [record["round"] for record in history] == [0, 1]
+    assert history[0]["student_tcr"] == {}  # round 0: the teacher flies alone
+    assert history[1]["labels"] > history[0]["labels"] > 0
+    assert history[1]["assignment_nll"] < 0.5 < np.log(3)  # far better than a uniform guess over 3 targets
+    with pytest.raises(ValueError, match="teacher_decay"):
+        ImitationConfig(teacher_decay=2.0)
+
+
+def test_stapp_train_imitates_then_saves_and_evaluates(tmp_path):
+    from stapp_sb3.training import TrainConfig, train
+
+    config = TrainConfig(
+        algo="matd3",
+        policy="entity",
+        observation_encoding="spec",
+        arrival_radius=0.0,
+        imitation_rounds=1,
+        imitation_episodes=4,
+        imitation_gradient_steps=5,
+        imitation_n_uavs=[3, 4],
+        imitation_n_threats=[2],
+        total_timesteps=0,
+        eval_episodes=3,
+        eval_freq=1000,
+        n_envs=1,
+        progress_bar=False,
+        verbose=0,
+    )
+    result = train(config, tmp_path / "run")
+    imitation = json.loads((tmp_path / "run" / "imitation.json").read_text())
+    assert imitation["config"]["n_uavs"] == [3, 4] and len(imitation["rounds"]) == 1
+    assert (tmp_path / "run" / "final_model.zip").is_file()
+    assert len(result.eval_history) == 1 and 0 <= result.eval_history[0]["tcr"] <= 1
+    assert list((tmp_path / "run" / "checkpoints").glob("model_0_steps.zip"))
+    with pytest.raises(ValueError, match="imitation_rounds"):
+        TrainConfig(imitation_rounds=1).validate()
+    with pytest.raises(ValueError, match="observation_encoding spec"):
+        TrainConfig(policy="entity").validate()
