@@ -99,6 +99,24 @@ class ModelPolicy:
         return actions
 
 
+class EntityModelPolicy(ModelPolicy):
+    """A model of the entity policy (``stapp_sb3.maddpg.entity``) flying a world of other counts than it was saved
+    for: its actor reads the env's entity layout (its weights do not depend on the counts)."""
+
+    def __init__(self, model: Any, name: str, layout: Any) -> None:
+        super().__init__(model, name)
+        self.layout = layout
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        import torch as th
+
+        policy = self.model.policy
+        with th.no_grad():
+            rows = th.as_tensor(np.asarray(observations, dtype=np.float32), device=policy.device)
+            actions = policy.actor.rows(rows, self.layout).cpu().numpy()
+        return policy.unscale_action(actions) if getattr(self.model, "_rescale_actions", False) else actions
+
+
 def flight_of(policy: Any) -> dict[str, Any]:
     """How a policy flies: the observation encoding its network reads, its arrival hold's radius and whether the
     safety filter overrides it (``stapp-eval/1``'s ``flight``). Planners and the random policy read the spec's
@@ -195,6 +213,12 @@ def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None =
         env_shape = env.observation_space(env.possible_agents[0]).shape
     else:
         env_shape = policy.encoding.observation_space.shape
+    if policy.encoding is None and model_shape != env_shape and _is_entity_model(model):
+        from stapp_sb3.maddpg.entity import mutapp_layout
+
+        return model_policy_behind_filter(
+            model, EntityModelPolicy(model, spec, mutapp_layout(env_shape[0], env.n_uavs, env.n_targets)), env
+        )
     # MADDPG/MATD3 with one index-free shared actor fly any number of UAVs, as parameter-shared TD3 does
     any_number = getattr(getattr(model, "policy", None), "any_number_of_agents", False)
     model_uavs = None if any_number else getattr(model, "n_agents", None)
@@ -207,6 +231,17 @@ def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None =
             f"size {env_shape[0]}); fly it on the N it was trained for: --n-uavs and --n-threats, or a --scenarios"
             " set of that N (stapp scenarios --list)"
         )
+    return model_policy_behind_filter(model, policy, env)
+
+
+def model_policy_behind_filter(model: Any, policy: Policy, env: Any) -> Policy:
+    """``policy`` behind the safety filter if its model records one (``model.safety_filter``)."""
     if getattr(model, "safety_filter", False):
         return _import("stapp_sb3.safety:SafetyFilter").for_env(policy, env)
     return policy
+
+
+def _is_entity_model(model: Any) -> bool:
+    from stapp_sb3.maddpg.entity import EntityPolicy  # torch is loaded already: the model is a torch model
+
+    return isinstance(getattr(model, "policy", None), EntityPolicy)

@@ -44,6 +44,17 @@ def test_actions_do_not_depend_on_the_order_of_entities():
     np.testing.assert_allclose(log_alpha.exp().sum(-1), 1.0, atol=1e-5)
 
 
+def test_turning_the_scene_turns_the_action():
+    actor = EntityActor(LAYOUT, 2)
+    observations = entity_rows(LAYOUT, 16)
+    angle = 0.7
+    rotation = th.tensor([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]], dtype=th.float32)
+    turned = (observations.reshape(16, -1, 2) @ rotation.T).reshape(16, -1)  # every 2-column pair, position too
+    with th.no_grad():
+        np.testing.assert_allclose(actor.rows(turned), actor.rows(observations) @ rotation.T, atol=1e-5)
+    assert (actor.rows(observations).norm(dim=-1) <= 1 + 1e-6).all()
+
+
 def test_one_actor_flies_any_counts():
     actor = EntityActor(LAYOUT, 2)
     for layout in (EntityLayout(3, 2, 2), EntityLayout(10, 9, 4), EntityLayout(1, 0, 0), EntityLayout(2, 4, 0)):
@@ -142,3 +153,21 @@ def test_stapp_train_imitates_then_saves_and_evaluates(tmp_path):
         TrainConfig(imitation_rounds=1).validate()
     with pytest.raises(ValueError, match="observation_encoding spec"):
         TrainConfig(policy="entity").validate()
+
+
+def test_a_saved_entity_model_flies_other_counts_than_it_was_saved_for(tmp_path):
+    from stapp_sb3.envs.mutapp import raw_env
+    from stapp_sb3.evaluation import evaluate
+    from stapp_sb3.envs.scenario import generate_scenarios
+    from stapp_sb3.policy import load_policy
+
+    model = MATD3("EntityPolicy", make_vec_env(1, 0, 0, n_uavs=3, observation_encoding="spec"), buffer_size=10)
+    model.save(tmp_path / "entity.zip")
+    env = raw_env(n_uavs=6, n_threats=4)
+    policy = load_policy(str(tmp_path / "entity.zip"), env)
+    observations, _ = env.reset(seed=0)
+    rows = np.stack([observations[agent] for agent in env.possible_agents])
+    expected = model.policy.actor.rows(th.as_tensor(rows), EntityLayout(6, 5, 4)).detach().numpy()
+    np.testing.assert_allclose(policy.act(rows), expected, atol=1e-6)
+    layouts = generate_scenarios(2, seed=0, n_uavs=6, n_threats=4)
+    assert evaluate(policy, layouts, {"n_uavs": 6, "n_threats": 4}).summary["episodes"] == 2

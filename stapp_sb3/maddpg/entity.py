@@ -4,17 +4,20 @@ The observation of agent i is read as entities (``EntityLayout``): its own state
 teammates and obstacles, each a position relative to i. The actor decides in two stages, both learned:
 
 1. **Assignment.** A learned cost c(u, t) for every agent u (i itself and each teammate, all as i sees them) and
-   goal t, from their offset and the obstacles' clearances from the segment between them, is turned into a soft
+   goal t, from their distance and the obstacles' clearances from the segment between them, is turned into a soft
    one-to-one assignment by Sinkhorn normalisation (Mena et al. 2018, "Learning latent permutations with Gumbel-Sinkhorn
    networks"): rows and columns of exp(-c / tau) are normalised in turn, which tends to the assignment of least
    total cost as tau falls. Row i is i's distribution alpha over goals; its log is ``assignment_logits``, which an
    imitation loss can supervise (``stapp_sb3.imitation``).
-2. **Flight.** The goal g = sum_t alpha_t G_t, the obstacles and the teammates (with the goals their rows point at)
-   are pooled by permutation-invariant encoders (mean and max, as Deep Sets / PIC pool) into one vector, and an MLP
-   maps it with i's velocity to the action.
+2. **Flight.** The goal g = sum_t alpha_t G_t; the obstacles and the teammates (with the goals their rows point at),
+   in g's frame (x towards g), are pooled by permutation-invariant encoders (mean and max, as Deep Sets / PIC pool)
+   into one vector, and an MLP maps it with i's velocity and |g| to a velocity in g's frame, turned back to the
+   world's axes and kept in the unit disc. The action is a planar velocity command (2 columns, the observation's
+   axes).
 
 Nothing in the weights depends on the counts, so the same parameters fly N = 3 or 10 (``EntityLayout`` only says
-where the columns are), and swapping two teammates, goals or obstacles in the observation leaves the action alone.
+where the columns are); swapping two teammates, goals or obstacles in the observation leaves the action alone, and
+turning the whole scene turns the action with it.
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ from stapp_sb3.maddpg.policies import MADDPGPolicy
 
 OWN_COLUMNS = 4  # velocity (2), position (2)
 ENTITY_COLUMNS = 2  # a position relative to the agent
-DETOUR_WIDTH = 16  # encoding of one obstacle's clearance from a segment
+ACTION_COLUMNS = 2  # a velocity command in the observation's axes
+DETOUR_WIDTH = 16  # encoding of one obstacle's clearance from a segment (the assignment's costs)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,8 +139,11 @@ class EntityActor(nn.Module):
     :param embed_dim: width of the entity encoders
     :param net_arch: hidden sizes of the flight head
     :param sinkhorn_iterations: row-column normalisation rounds of the assignment
+    :param detour_range: the obstacle clearances (from the segment between an agent and a goal) that the assignment's
+        costs tell apart, from 0 to this (MUTAPP: a UAV touches a threat at 0.2)
     """
 
+    detour_centres: th.Tensor
     shared = True  # one network for every agent, reading no agent index: any number of agents
     indexed = False
 
@@ -147,23 +154,31 @@ class EntityActor(nn.Module):
         embed_dim: int = 64,
         net_arch: list[int] | None = None,
         sinkhorn_iterations: int = 10,
+        detour_range: float = 0.5,
     ) -> None:
         super().__init__()
+        if action_dim != ACTION_COLUMNS:
+            raise ValueError(
+                f"action_space: the entity actor commands a planar velocity (2 columns, the observation's axes), the "
+                f"env's actions have {action_dim}"
+            )
         self.layout = layout
         self.embed_dim = embed_dim
         self.sinkhorn_iterations = sinkhorn_iterations
-        # Cost of agent u reaching goal t: the straight distance plus a learned correction, from the offset and its
-        # length (3) and, summed over the obstacles, an encoding of each one's clearance from the segment u -> t.
-        self.pair_encoder = _mlp([3, embed_dim, embed_dim])
-        self.detour_encoder = _mlp([1, DETOUR_WIDTH, DETOUR_WIDTH])
-        self.cost_head = _mlp([embed_dim + DETOUR_WIDTH, embed_dim, 1])
+        # Cost of agent u reaching goal t: the straight distance plus a learned correction, from that distance and,
+        # summed over the obstacles, each one's clearance from the segment u -> t in a basis of hat functions at
+        # DETOUR_WIDTH centres over [0, detour_range] (as SchNet expands distances in radial basis functions; turning
+        # the scene changes neither). No network runs per (u, t, obstacle) triple: at N = 10 there are 400 of them a row.
+        self.register_buffer("detour_centres", th.linspace(0.0, detour_range, DETOUR_WIDTH), persistent=False)
+        self.detour_width = detour_range / (DETOUR_WIDTH - 1)
+        self.cost_head = _mlp([1 + DETOUR_WIDTH, 2 * DETOUR_WIDTH, 1])
         self.log_temperature = nn.Parameter(th.tensor(math.log(0.05)))
         self.unmatched_cost = nn.Parameter(th.tensor(1.0))  # the cost of an agent left without a goal (M + 1 > G)
         # Flight: obstacles seen from i and from its goal (7), teammates with the goals their rows point at (8)
         self.obstacle_encoder = _mlp([7, embed_dim, embed_dim])
         self.teammate_encoder = _mlp([8, embed_dim, embed_dim])
         hidden = list(net_arch) if net_arch is not None else [128, 128]
-        self.head = _mlp([2 + 3 + 4 * embed_dim, *hidden, action_dim])
+        self.head = _mlp([2 + 1 + 4 * embed_dim, *hidden, ACTION_COLUMNS])
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         rows = observations.reshape(-1, observations.shape[-1])
@@ -193,15 +208,17 @@ class EntityActor(nn.Module):
         starts, ends = agents[:, :, None, :], goals[:, None, :, :]  # (B, U, 1, 2), (B, 1, G, 2)
 
         # 1. Assignment: cost (B, U, G)
-        pair = self.pair_encoder(_with_norm(ends - starts))  # (B, U, G, E)
+        lengths = (ends - starts).norm(dim=-1, keepdim=True)  # (B, U, G, 1)
         if layout.n_obstacles:
             clearances = _segment_clearance(  # (B, U, G, O, 1)
                 starts[:, :, :, None, :], ends[:, :, :, None, :], obstacles[:, None, None, :, :]
             )
-            detour = self.detour_encoder(clearances).sum(dim=3)  # (B, U, G, D)
+            # hat functions: 1 at a centre, 0 from the next centre on (linear interpolation between centres)
+            basis = (clearances - self.detour_centres).abs_().div_(-self.detour_width).add_(1.0).relu_()  # (B,U,G,O,D)
+            detour = basis.sum(dim=3)  # (B, U, G, D)
         else:
-            detour = pair.new_zeros(*pair.shape[:-1], DETOUR_WIDTH)
-        cost = (ends - starts).norm(dim=-1) + self.cost_head(th.cat([pair, detour], dim=-1))[..., 0]
+            detour = lengths.new_zeros(*lengths.shape[:-1], DETOUR_WIDTH)
+        cost = lengths[..., 0] + self.cost_head(th.cat([lengths, detour], dim=-1))[..., 0]
         if n_agents > n_goals:  # columns for the agents left without a goal, at a learned cost
             cost = th.cat([cost, self.unmatched_cost.expand(rows, n_agents, n_agents - n_goals)], dim=2)
         elif n_goals > n_agents:
@@ -212,13 +229,21 @@ class EntityActor(nn.Module):
         destinations = shares @ goals  # (B, U, 2): where each agent's row points
         goal = destinations[:, 0]  # (B, 2)
 
-        # 2. Flight
-        goal_features = _with_norm(goal)  # (B, 3)
+        # 2. Flight, in the goal's frame: x towards the goal, y to its left. Going round an obstacle on one side or
+        # the other then turns on the sign of the obstacle's y, a step a ReLU network draws sharply (in world axes
+        # it is the sign of a cross product, which it blurs into flying straight at the obstacle).
+        distance = goal.norm(dim=-1, keepdim=True)  # (B, 1)
+        forward = goal / distance.clamp_min(1e-6)
+        frame = th.stack([forward, th.stack([-forward[:, 1], forward[:, 0]], dim=-1)], dim=1)  # (B, 2, 2) rows x, y
+
+        def in_frame(offsets: th.Tensor) -> th.Tensor:  # (B, n, 2) -> (B, n, 2)
+            return offsets @ frame.transpose(1, 2)
+
         if layout.n_obstacles:
             obstacle_features = th.cat(
                 [
-                    _with_norm(obstacles),
-                    _with_norm(goal[:, None] - obstacles),
+                    _with_norm(in_frame(obstacles)),
+                    _with_norm(in_frame(goal[:, None] - obstacles)),
                     _segment_clearance(own.new_zeros(rows, 1, 2), goal[:, None], obstacles),
                 ],
                 dim=-1,
@@ -228,11 +253,19 @@ class EntityActor(nn.Module):
             seen_obstacles = own.new_zeros(rows, 0, self.embed_dim)
         mates_goals = destinations[:, 1:]  # (B, M, 2)
         teammate_features = th.cat(
-            [_with_norm(teammates), mates_goals - teammates, _with_norm(mates_goals - goal[:, None])], dim=-1
+            [
+                _with_norm(in_frame(teammates)),
+                in_frame(mates_goals - teammates),
+                _with_norm(in_frame(mates_goals - goal[:, None])),
+            ],
+            dim=-1,
         )  # (B, M, 8)
         seen_teammates = self.teammate_encoder(teammate_features)
-        inputs = th.cat([own[:, :2], goal_features, _pool(seen_obstacles, 1), _pool(seen_teammates, 1)], dim=-1)
-        return th.tanh(self.head(inputs)), log_alpha
+        velocity = in_frame(own[:, None, :2])[:, 0]
+        inputs = th.cat([velocity, distance, _pool(seen_obstacles, 1), _pool(seen_teammates, 1)], dim=-1)
+        local = th.tanh(self.head(inputs))  # (B, 2) in the goal's frame
+        actions = (local[:, None] @ frame)[:, 0]  # back to the world's axes
+        return actions / actions.norm(dim=-1, keepdim=True).clamp_min(1.0), log_alpha  # in the unit disc
 
     def forward_numpy(self, observations: Any) -> None:
         """No numpy twin: ``predict`` takes the torch path."""
