@@ -157,8 +157,8 @@ def test_stapp_train_imitates_then_saves_and_evaluates(tmp_path):
 
 def test_a_saved_entity_model_flies_other_counts_than_it_was_saved_for(tmp_path):
     from stapp_sb3.envs.mutapp import raw_env
-    from stapp_sb3.evaluation import evaluate
     from stapp_sb3.envs.scenario import generate_scenarios
+    from stapp_sb3.evaluation import evaluate
     from stapp_sb3.policy import load_policy
 
     model = MATD3("EntityPolicy", make_vec_env(1, 0, 0, n_uavs=3, observation_encoding="spec"), buffer_size=10)
