@@ -168,7 +168,7 @@ class EntityActor(nn.Module):
         # Cost of agent u reaching goal t: the straight distance plus a learned correction, from that distance and,
         # summed over the obstacles, each one's clearance from the segment u -> t in a basis of hat functions at
         # DETOUR_WIDTH centres over [0, detour_range] (as SchNet expands distances in radial basis functions; turning
-        # the scene changes neither). No network runs per (u, t, obstacle) triple: at N = 10 there are 400 of them a row.
+        # the scene changes neither). No network runs per (u, t, obstacle) triple: at N = 10, 400 of them a row.
         self.register_buffer("detour_centres", th.linspace(0.0, detour_range, DETOUR_WIDTH), persistent=False)
         self.detour_width = detour_range / (DETOUR_WIDTH - 1)
         self.cost_head = _mlp([1 + DETOUR_WIDTH, 2 * DETOUR_WIDTH, 1])
