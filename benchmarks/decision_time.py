@@ -28,7 +28,7 @@ from stapp_sb3.rollout import run_episode
 from stapp_sb3.safety import SafetyFilter
 
 REPEATS = 7
-SHIPPED = {3: "maddpg-n3d2", 5: "maddpg-n5d4", 10: "td3-n5d4"}
+SHIPPED = {3: "matd3-assign-n3d2", 5: "matd3-assign-n5d4", 10: "td3-assign-n5d4"}
 
 
 class Recorder:

@@ -3,8 +3,8 @@
 The paper's reward pulls every UAV to the centre of its target (``r1`` sums centre distances), while the task is
 done when each target has a UAV within its radius (0.10). A policy trained on it therefore keeps flying after it
 has covered its target, on to the centre and around it, until the last UAV arrives: at N = 3 that was 6% of the
-distance flown (``maddpg-n3d2``, 40 public layouts), and the full-speed last step carries a UAV up to 0.1 past the
-edge. Both count in the distance ratio (measurements in ``docs/maddpg.md``).
+distance flown (``matd3-assign-n3d2``, 40 public layouts), and the full-speed last step carries a UAV up to 0.1 past
+the edge. Both count in the distance ratio (measurements in ``docs/maddpg.md``).
 
 ``ArrivalHold`` caps each UAV's speed so that its next step ends no closer than ``radius`` to the centre of its
 assigned target (the target of the assignment encoding, which each UAV computes from its own observation):

@@ -16,7 +16,7 @@ import numpy as np
 
 from stapp_sb3.arrival import ArrivalHold
 from stapp_sb3.envs.encoding import AssignmentEncoding, make_encoding
-from stapp_sb3.pretrained import PRETRAINED_DIR, verified_model_file
+from stapp_sb3.pretrained import ALIASES, PRETRAINED_DIR, verified_model_file
 from stapp_sb3.safe_load import load_model
 
 SHIELD_SUFFIX = "+shield"
@@ -140,6 +140,7 @@ def recorded_env_config(spec: str) -> dict[str, Any]:
     from stapp_sb3.pretrained import manifest
 
     name = spec.removesuffix(SHIELD_SUFFIX)
+    name = ALIASES.get(name, name)  # load_policy warns of an old name
     if name in manifest():
         return dict(manifest()[name].get("env", {}))
     path = Path(name.partition(":")[2] if name.partition(":")[0] in ALGORITHM_BY_PREFIX else name)
@@ -160,7 +161,7 @@ def _import(qualified: str) -> Any:
 
 
 def shipped_policies() -> dict[str, Path]:
-    """Names of the policies inside the package, with their model files."""
+    """Names of the policies inside the package, with their model files (old names: ``pretrained.ALIASES``)."""
     return {path.stem: path for path in sorted(PRETRAINED_DIR.glob("*.zip"))}
 
 
@@ -171,7 +172,7 @@ def load_policy(
 
     :param env: the MUTAPP env (``raw_env``) the policy will fly; the classical planner takes its geometry
     :param arrival_radius: a model's arrival hold (``stapp_sb3.arrival``; None: the one the model records, 0: off)
-    A ``+shield`` suffix (``maddpg-n3d2+shield``) wraps the policy in ``stapp_sb3.safety.SafetyFilter``.
+    A ``+shield`` suffix (``matd3-assign-n3d2+shield``) wraps the policy in ``stapp_sb3.safety.SafetyFilter``.
     Model zips are loaded without unpickling anything in them (``stapp_sb3.safe_load``); a shipped name's file must
     match the sha256 its manifest entry records.
     """
@@ -188,7 +189,7 @@ def load_policy(
     if spec == "classical":
         return _import("stapp_sb3.planners:ClassicalPlanner").for_env(env)
     shipped = shipped_policies()
-    if spec in shipped:
+    if spec in shipped or spec in ALIASES:
         return model_policy(load_model(verified_model_file(spec), device=device), spec, env, arrival_radius)
     prefix, _, rest = spec.partition(":")
     algorithm, path = (

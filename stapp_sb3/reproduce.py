@@ -25,6 +25,7 @@ import numpy as np
 from stapp_sb3.atomic_write import atomic_path, write_json_atomic, write_text_atomic
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.evaluation import evaluate
+from stapp_sb3.pretrained import ALIASES
 from stapp_sb3.training import TrainConfig, evaluation_layouts, resume_config, train
 from stapp_sb3.training_episodes import training_tcr
 
@@ -311,9 +312,9 @@ class _Objective:
 # The shipped policies and what they fly with (stapp evaluate --list); all but the planner learned on 20 minutes.
 REFERENCE_POLICIES = {
     "classical": "classical planner (Hungarian assignment over shortest paths, replanned every step)",
-    "maddpg-n3d2": "MATD3 on the assignment encoding, with the arrival hold and the safety filter",
-    "maddpg-n5d4": "MATD3 on the assignment encoding, with the arrival hold and the safety filter",
-    "td3-n5d4": "parameter-shared TD3 on the assignment encoding, with the arrival hold and the safety filter",
+    "matd3-assign-n3d2": "MATD3 on the assignment encoding, with the arrival hold and the safety filter",
+    "matd3-assign-n5d4": "MATD3 on the assignment encoding, with the arrival hold and the safety filter",
+    "td3-assign-n5d4": "parameter-shared TD3 on the assignment encoding, with the arrival hold and the safety filter",
 }
 
 
@@ -325,6 +326,7 @@ def reference_rows(out_dir: Path, n_uavs: int, episodes: int) -> dict[str, dict[
 
     path = out_dir / "runs" / f"reference-n{n_uavs}-{episodes}.json"
     cached = json.loads(path.read_text()) if path.exists() else {}
+    cached = {ALIASES.get(spec, spec): row for spec, row in cached.items()}  # caches written under the old names
     if set(cached) != set(REFERENCE_POLICIES):
         evaluation = eval_config(n_uavs, 0.1, episodes)
         env_kwargs: dict[str, Any] = dict(evaluation.env_kwargs, action_noise=0.0)

@@ -65,10 +65,10 @@ def test_held_uavs_stop_inside_their_targets_and_fly_less():
 
 def test_arrival_radius_of_shipped_policies_and_its_override():
     env = mutapp_v0.raw_env()
-    shipped = load_policy("maddpg-n3d2", env).policy  # behind the safety filter
+    shipped = load_policy("matd3-assign-n3d2", env).policy  # behind the safety filter
     assert shipped.arrival is not None and shipped.arrival.radius == pytest.approx(0.07)
-    assert load_policy("maddpg-n3d2", env, arrival_radius=0).policy.arrival is None
-    assert load_policy("maddpg-n3d2", env, arrival_radius=0.05).policy.arrival.radius == pytest.approx(0.05)
+    assert load_policy("matd3-assign-n3d2", env, arrival_radius=0).policy.arrival is None
+    assert load_policy("matd3-assign-n3d2", env, arrival_radius=0.05).policy.arrival.radius == pytest.approx(0.05)
     with pytest.raises(ValueError, match="--arrival-radius: applies to trained models only"):
         load_policy("classical", env, arrival_radius=0.05)
 

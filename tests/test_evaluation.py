@@ -273,10 +273,13 @@ def test_results_record_how_the_policy_flew_and_a_model_flies_its_own_world(tmp_
     from stapp_sb3.cli import main
 
     out = tmp_path / "result.json"
-    # maddpg-n5d4 at the defaults: the model's N = 5 and 4 threats, as its manifest records them
-    assert main(["evaluate", "--policy", "maddpg-n5d4", "--episodes", "2", "--out", str(out)]) == 0
+    # matd3-assign-n5d4 at the defaults: the model's N = 5 and 4 threats, as its manifest records them
+    assert main(["evaluate", "--policy", "matd3-assign-n5d4", "--episodes", "2", "--out", str(out)]) == 0
     captured = capsys.readouterr()
-    assert "maddpg-n5d4: n_uavs 5, n_targets None, n_threats 4" in captured.err and "as it was trained" in captured.err
+    assert (
+        "matd3-assign-n5d4: n_uavs 5, n_targets None, n_threats 4" in captured.err
+        and "as it was trained" in captured.err
+    )
     assert "| assignment + hold 0.07 + filter |" in captured.out
     document = json.loads(out.read_text())
     assert len(document["episodes"][0]["agents"][0]) == 5  # UAV positions at step 0

@@ -541,7 +541,9 @@ def test_a_directory_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureF
 
 def test_cli_record_flies_random_layouts_with_episodes_as_evaluate_does(tmp_path: Path, capsys) -> None:
     out = tmp_path / "random.mcap"
-    assert main(["record", "--policy", "maddpg-n5d4", "--episodes", "2", "--max-steps", "4", "--out", str(out)]) == 0
+    assert (
+        main(["record", "--policy", "matd3-assign-n5d4", "--episodes", "2", "--max-steps", "4", "--out", str(out)]) == 0
+    )
     assert "2 episodes" in capsys.readouterr().out
     episodes = read_mcap(out)
     assert len(episodes) == 2 and episodes[0].agents.shape[1] == 5  # the model's own N, as its manifest records it

@@ -103,7 +103,7 @@ def test_shielded_env_keeps_the_env_errors():
 
 
 def test_shield_suffix_on_a_policy_already_behind_the_filter_adds_nothing():
-    policy = load_policy("maddpg-n3d2+shield", mutapp_v0.parallel_env())
+    policy = load_policy("matd3-assign-n3d2+shield", mutapp_v0.parallel_env())
     assert isinstance(policy, SafetyFilter) and not isinstance(policy.policy, SafetyFilter)
 
 

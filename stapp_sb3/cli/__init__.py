@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import pkgutil
 import sys
+import warnings
 from importlib import import_module
 
 from stapp_sb3.version import __version__
@@ -30,6 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    formatwarning = warnings.formatwarning
+    # A library's warning is one line on the terminal, as an error is (not Python's file:line and source line).
+    warnings.formatwarning = lambda message, *_, **__: f"stapp {args.command}: warning: {message}\n"
     try:
         return int(args.run(args) or 0)
     except (ValueError, FileNotFoundError) as error:
@@ -38,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"stapp {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.formatwarning = formatwarning
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from stapp_sb3.cli._flight_options import (
     ENV_DEFAULTS,
@@ -22,7 +22,10 @@ if TYPE_CHECKING:
 
 
 COMMAND = "evaluate"
-HELP = "evaluate a policy on a scenario set: TCR, CPBAA, CPBAT, distance ratio, steps, decision time"
+HELP = (
+    "evaluate a policy on a scenario set: TCR, CPBAA, CPBAT, distance ratio, steps, decision time; or --list the"
+    " shipped policies and scenario sets"
+)
 # Flags that describe random layouts: a scenario file fixes these itself.
 LAYOUT_FLAGS = {
     "n_uavs": "--n-uavs",
@@ -33,7 +36,8 @@ LAYOUT_FLAGS = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policy", required=True, metavar="SPEC", help=POLICY_HELP)
+    parser.add_argument("--list", action="store_true", help="print the shipped policies, what they fly, and the sets")
+    parser.add_argument("--policy", metavar="SPEC", help=POLICY_HELP + " (required unless --list)")
     parser.add_argument(
         "--scenarios", metavar="FILE|NAME", help="stapp-scenarios/1 file, or a shipped set (stapp scenarios --list)"
     )
@@ -96,7 +100,55 @@ def _check_flags(args: argparse.Namespace) -> None:
     _check_output("--mcap", args.mcap)
 
 
+def format_shipped_policies(shipped: dict[str, dict[str, Any]], aliases: dict[str, str]) -> str:
+    """A table of the shipped policies (manifest entries): what each network is and reads, what it flies with, the
+    world it was trained on and its old name."""
+    old_names = {new: old for old, new in aliases.items()}
+    lines = [
+        f"{'name':<25} {'algorithm':<9} {'reads':<10} {'hold':>4} {'UAVs':>4} {'targets':>7} {'threats':>7} "
+        f"{'target speed':>12}  {'old name':<19} safety filter"
+    ]
+    for name, entry in shipped.items():
+        env = entry["env"]
+        lines.append(
+            f"{name:<25} {entry['algo'].upper():<9} {entry['observation_encoding']:<10} {entry['arrival_radius']:>4g} "
+            f"{env['n_uavs']:>4} {env['n_targets'] or env['n_uavs']:>7} {env['n_threats']:>7} "
+            f"{env['target_speed']:>12g}  {old_names.get(name, '-'):<19} {entry['safety_filter']}"
+        )
+    lines += [
+        "",
+        "reads: the observation encoding its network reads (assignment: a Hungarian solver gives each UAV its target,",
+        "stapp_sb3/envs/encoding.py); hold: the radius of its arrival hold (stapp_sb3/arrival.py; 0: none); safety",
+        "filter: stapp_sb3/safety.py; UAVs to target speed: the world it was trained on (each training command is in",
+        "stapp_sb3/pretrained/manifest.json). An old name still loads, with a warning, until a later release.",
+        "Give a name to --policy (e.g. --policy matd3-assign-n5d4 --scenarios public-n5d4).",
+    ]
+    return "\n".join(lines)
+
+
+def list_shipped(args: argparse.Namespace) -> int:
+    """``--list``: the shipped policies, then the shipped scenario sets (the table of ``stapp scenarios --list``)."""
+    from stapp_sb3.cli.scenarios import format_shipped_sets
+    from stapp_sb3.envs.scenario import shipped_scenario_sets
+    from stapp_sb3.pretrained import ALIASES, manifest
+
+    given = [
+        f"--{name}" for name in ("policy", "scenarios", "episodes", "out", "mcap") if getattr(args, name) is not None
+    ]
+    if given:
+        raise ValueError(f"--list and {given[0]}: give one of them")
+    print("Shipped policies:")
+    print(format_shipped_policies(manifest(), ALIASES))
+    print("\nShipped scenario sets:")
+    print(format_shipped_sets(shipped_scenario_sets()))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.list:
+        return list_shipped(args)
+    if args.policy is None:
+        raise ValueError("--policy SPEC: required (or --list)")
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.envs.scenario import load_scenarios
     from stapp_sb3.evaluation import evaluate, evaluate_random, format_summary, scenario_env_config, write_evaluation
