@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stapp_sb3.envs.layout import ObservationLayout
 from stapp_sb3.envs.scenario import load_scenarios
 from stapp_sb3.evaluation import evaluate, scenario_env_config
 from stapp_sb3.policy import Policy, RandomPolicy
@@ -30,16 +31,15 @@ class TowardsOwnTarget:
 
     name = "towards-own-target"
 
-    def __init__(self, n_targets: int) -> None:
-        self.n_targets = n_targets
+    def __init__(self, layout: ObservationLayout) -> None:
+        self.layout = layout
 
     def reset(self) -> None:
         pass
 
     def act(self, observations: np.ndarray) -> np.ndarray:
         rows = np.arange(observations.shape[0])
-        columns = 4 + 2 * (rows % self.n_targets)
-        relative = np.stack([observations[rows, columns], observations[rows, columns + 1]], axis=1)
+        relative = self.layout.targets_of(observations)[rows, rows % self.layout.n_targets]
         return relative / np.maximum(np.linalg.norm(relative, axis=1, keepdims=True), 1e-9)
 
 
@@ -82,7 +82,10 @@ def main() -> int:
     scenarios = load_scenarios(args.scenarios)
     layouts = scenarios.layouts[: args.episodes]
     env_config = scenario_env_config(scenarios)
-    policies = [RandomPolicy(0), TowardsOwnTarget(scenarios.n_targets)]
+    policies = [
+        RandomPolicy(0),
+        TowardsOwnTarget(ObservationLayout(scenarios.n_uavs, scenarios.n_targets, scenarios.n_threats)),
+    ]
     print(f"{len(layouts)} episodes of {Path(args.scenarios).name}, {args.repeats} interleaved repeats, medians")
     print("| policy | frames | evaluate (s) | evaluate + write_mcap (s) | write (s) | frames/s written | slowdown |")
     print("|---|---:|---:|---:|---:|---:|---:|")

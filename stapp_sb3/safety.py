@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from stapp_sb3.envs.action_rows import ActionRowsWrapper
+from stapp_sb3.envs.layout import ObservationLayout
 from stapp_sb3.policy import Policy
 
 SWEEPS = 10
@@ -40,7 +41,7 @@ class SafetyFilter:
     """Wraps ``policy``; ``act`` returns the filtered actions (n_uavs, 2) in [-1, 1]^2 with norm <= 1.
 
     :param policy: the policy whose actions are filtered (None: only ``filter`` is used)
-    :param n_uavs, n_targets, n_threats: the observation layout (``stapp_sb3.envs.mutapp`` card)
+    :param n_uavs, n_targets, n_threats: the counts of the observation layout (``ObservationLayout``)
     :param sizes: radii ``{"agent", "target", "threat"}``
     :param max_speed: the env's speed limit (action 1 = max_speed)
     :param dt: the env's time step
@@ -62,9 +63,8 @@ class SafetyFilter:
         self.name = "shield" if policy is None else f"{policy.name}+shield"
         self.max_speed = max_speed
         self.dt = dt
-        start = 4 + 2 * n_targets
+        self.observation_layout = ObservationLayout(n_uavs, n_targets, n_threats)
         self._n_others, self._n_threats = n_uavs - 1, n_threats
-        self._obstacles = slice(start, start + 2 * (n_uavs - 1 + n_threats))  # other UAVs, then threats (the spec)
         # Per constraint column: contact distance + margin, and the share of the gap this UAV may close.
         self._clearance = np.array([2 * sizes["agent"]] * (n_uavs - 1) + [sizes["agent"] + sizes["threat"]] * n_threats)
         self._clearance = self._clearance + margin
@@ -72,8 +72,9 @@ class SafetyFilter:
         self._turns: np.ndarray | None = None  # (n_uavs, n_threats): +1 anticlockwise, -1 clockwise, 0 not sliding
 
     @classmethod
-    def for_env(cls, policy: Policy | None, env: object, margin: float = 0.01) -> SafetyFilter:
-        return cls(policy, env.n_uavs, env.n_targets, env.n_threats, env.sizes, env.max_speed, env.dt, margin)  # type: ignore[attr-defined]
+    def for_env(cls, policy: Policy | None, env: Any, margin: float = 0.01) -> SafetyFilter:
+        layout = env.observation_layout
+        return cls(policy, layout.n_uavs, layout.n_targets, layout.n_threats, env.sizes, env.max_speed, env.dt, margin)
 
     def reset(self) -> None:
         """Forget the turns (call it at the start of every episode)."""
@@ -148,7 +149,7 @@ class SafetyFilter:
         """``actions`` (n_uavs, 2) made safe for the UAVs whose observations are ``observations``."""
         n_uavs = observations.shape[0]
         # (n_uavs, n_constraints, 2): vectors from each UAV to the other UAVs, then to the threats
-        towards = observations[:, self._obstacles].reshape(n_uavs, -1, 2).astype(np.float64)
+        towards = self.observation_layout.obstacles_of(observations).astype(np.float64)
         velocity = self.max_speed * np.asarray(actions, dtype=np.float64)
         asked = np.hypot(velocity[:, 0], velocity[:, 1])
         velocity *= np.minimum(1.0, self.max_speed / np.maximum(asked, 1e-12))[:, None]  # as the env would fly it

@@ -28,13 +28,15 @@ from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from scipy.optimize import linear_sum_assignment
 
+from stapp_sb3.envs.layout import ObservationLayout
+
 ENCODINGS = ("spec", "assignment")
 
 
 class AssignmentEncoding:
-    """Encodes rows of spec observations, (M, 4 + 2 N_T + 2 (N_U - 1) + 2 N_D), into (M, ``size``) float32.
+    """Encodes rows of spec observations, (M, ``observation_layout.obs_dim``), into (M, ``size``) float32.
 
-    :param n_uavs, n_targets, n_threats: the observation layout
+    :param n_uavs, n_targets, n_threats: the counts of the observation layout (``ObservationLayout``)
     :param k_uavs: nearest other UAVs kept
     :param k_threats: nearest threats kept
     """
@@ -44,11 +46,10 @@ class AssignmentEncoding:
     HAS_TARGET_COLUMN = 6
 
     def __init__(self, n_uavs: int, n_targets: int, n_threats: int, k_uavs: int = 3, k_threats: int = 3) -> None:
+        self.observation_layout = ObservationLayout(n_uavs, n_targets, n_threats)
         self.n_uavs, self.n_targets, self.n_threats = n_uavs, n_targets, n_threats
         self.k_uavs, self.k_threats = k_uavs, k_threats
-        self._targets = slice(4, 4 + 2 * n_targets)
-        self._entities = slice(self._targets.stop, self._targets.stop + 2 * (n_uavs - 1 + n_threats))  # UAVs, threats
-        self.input_size = self._entities.stop
+        self.input_size = self.observation_layout.obs_dim
         self.size = 4 + 3 + 3 * k_uavs + 3 * k_threats
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.size,), np.float32)
         # The first k of each group, nearest first, go into their (x, y) columns of the encoding.
@@ -62,13 +63,14 @@ class AssignmentEncoding:
 
     @classmethod
     def for_env(cls, env: Any) -> AssignmentEncoding:
-        return cls(env.n_uavs, env.n_targets, env.n_threats)
+        layout = env.observation_layout
+        return cls(layout.n_uavs, layout.n_targets, layout.n_threats)
 
     def assigned_targets(self, observations: np.ndarray) -> np.ndarray:
         """(M,) index of each row's assigned target, -1 for none."""
         m = observations.shape[0]
-        targets = observations[:, self._targets].reshape(m, 1, self.n_targets, 2)
-        others = observations[:, self._entities.start : self._entities.start + 2 * self._n_others].reshape(m, -1, 2)
+        targets = self.observation_layout.targets_of(observations)[:, None]  # (M, 1, N_T, 2)
+        others = self.observation_layout.other_uavs_of(observations)
         uavs = np.concatenate([np.zeros((m, 1, 2), np.float32), others], axis=1)  # row 0 = me
         offsets = uavs[:, :, None, :] - targets
         cost = np.hypot(offsets[..., 0], offsets[..., 1])  # (M, N_U, N_T) distances
@@ -89,14 +91,14 @@ class AssignmentEncoding:
         m = observations.shape[0]
         encoded = np.empty((m, self.size), np.float32)
         encoded[:] = self._template
-        encoded[:, :4] = observations[:, :4]
+        encoded[:, :4] = observations[:, self.observation_layout.own]
         assigned = self.assigned_targets(observations)
         has_target = assigned >= 0
-        targets = observations[:, self._targets].reshape(m, self.n_targets, 2)
+        targets = self.observation_layout.targets_of(observations)
         rows = np.arange(m)
         encoded[:, self.TARGET_COLUMNS] = targets[rows, np.maximum(assigned, 0)] * has_target[:, None]
         encoded[:, self.HAS_TARGET_COLUMN] = has_target
-        relative = observations[:, self._entities].reshape(m, -1, 2)  # (M, N_U - 1 + N_D, 2): UAVs, then threats
+        relative = self.observation_layout.obstacles_of(observations)  # (M, N_U - 1 + N_D, 2): UAVs, then threats
         squared = relative[..., 0] ** 2 + relative[..., 1] ** 2
         others = np.argsort(squared[:, : self._n_others], axis=1)[:, : self._kept_others]
         threats = self._n_others + np.argsort(squared[:, self._n_others :], axis=1)[:, : self._kept_threats]

@@ -31,6 +31,7 @@ Actions of the wrong shape, a missing agent or a non-finite number raise `ValueE
 `[own velocity (2), own position (2), target positions relative to i (2 n_targets),
 other UAVs relative to i (2 (n_uavs - 1)), threat centres relative to i (2 n_threats)]`; entities in index order,
 other UAVs skipping i. The velocity is the last commanded (capped) velocity, zero after `reset`.
+`env.observation_layout` (`stapp_sb3.envs.layout.ObservationLayout`) says where each part lies.
 
 ## Rewards
 Per UAV, on the positions after the step's move (paper Algorithms 1-3):
@@ -91,6 +92,7 @@ from stapp_sb3.envs.core import (
     cap_speed,
     move_targets,
 )
+from stapp_sb3.envs.layout import ObservationLayout
 from stapp_sb3.envs.scenario import Layout, ScenarioError, check_entity_counts, parse_layout, random_layout
 
 REWARD_MODES = ("mixed", "global")
@@ -183,9 +185,10 @@ class raw_env(ParallelEnv, EzPickle):
 
         self.possible_agents = [f"uav_{i}" for i in range(self.n_uavs)]
         self.agents: list[str] = []
-        obs_dim = 4 + 2 * self.n_targets + 2 * (self.n_uavs - 1) + 2 * self.n_threats
+        self.observation_layout = layout = ObservationLayout(self.n_uavs, self.n_targets, self.n_threats)
         self.observation_spaces = {
-            agent: spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32) for agent in self.possible_agents
+            agent: spaces.Box(-np.inf, np.inf, shape=(layout.obs_dim,), dtype=np.float32)
+            for agent in self.possible_agents
         }
         self.action_spaces = {
             agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for agent in self.possible_agents
@@ -207,19 +210,11 @@ class raw_env(ParallelEnv, EzPickle):
         self._entities = self._state[: 2 * n_entities].reshape(n_entities, 2)
         self._uavs = self._entities[self._uav_slice]
         self._velocities = self._state[2 * n_entities : -1].reshape(self.n_uavs, 2)
-        zero = len(self._state) - 1
-        minuend, subtrahend = [], []
-        for i in range(self.n_uavs):
-            own = self.n_targets + i
-            seen = [2 * entity + xy for entity in range(n_entities) if entity != own for xy in (0, 1)]
-            velocity = 2 * n_entities + 2 * i
-            minuend.append([velocity, velocity + 1, 2 * own, 2 * own + 1, *seen])
-            subtrahend.append([zero] * 4 + [2 * own, 2 * own + 1] * (n_entities - 1))
-        self._minuend = np.array(minuend, dtype=np.intp)
-        self._subtrahend = np.array(subtrahend, dtype=np.intp)
+        self._minuend, self._subtrahend = self._observation_gather(len(self._state) - 1)
         # Where the x and the y of each offset lie in the flattened observation, as two (n_uavs, n_entities - 1)
         # planes: np.hypot of two contiguous planes is twice as fast as of two strided column views.
-        offsets = 4 + 2 * np.arange(n_entities - 1) + obs_dim * np.arange(self.n_uavs)[:, None]
+        relative = np.arange(layout.relative.start, layout.relative.stop, 2)
+        offsets = relative + layout.obs_dim * np.arange(self.n_uavs)[:, None]
         self._offset_planes = np.stack([offsets, offsets + 1])
 
         self.np_random, self.np_random_seed = seeding.np_random(None)
@@ -231,6 +226,25 @@ class raw_env(ParallelEnv, EzPickle):
         self._trail: list[np.ndarray] = []
         self._last_terms: Any = None
         self._figure: Any = None
+
+    def _observation_gather(self, zero: int) -> tuple[np.ndarray, np.ndarray]:
+        """The state indices (n_uavs, obs_dim) whose difference is the observations, filled part by part of the
+        observation layout; ``zero``: the index of the state's 0."""
+        layout, n_entities = self.observation_layout, len(self._entities)
+        xy = 2 * np.arange(n_entities)[:, None] + np.arange(2)  # (n_entities, 2): each entity's x and y in the state
+        targets, uavs, threats = xy[: self.n_targets], xy[self._uav_slice], xy[self._threat_slice]
+        velocities = 2 * n_entities + 2 * np.arange(self.n_uavs)[:, None] + np.arange(2)
+        minuend = np.empty((self.n_uavs, layout.obs_dim), dtype=np.intp)
+        subtrahend = np.empty_like(minuend)
+        for i in range(self.n_uavs):
+            minuend[i, layout.velocity] = velocities[i]
+            minuend[i, layout.position] = uavs[i]
+            minuend[i, layout.targets] = targets.ravel()
+            minuend[i, layout.other_uavs] = np.delete(uavs, i, axis=0).ravel()
+            minuend[i, layout.threats] = threats.ravel()
+            subtrahend[i, layout.own] = zero
+            subtrahend[i, layout.relative] = np.tile(uavs[i], n_entities - 1)
+        return minuend, subtrahend
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
@@ -316,7 +330,7 @@ class raw_env(ParallelEnv, EzPickle):
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Observations (n_uavs, obs_dim), a new array each call, and the distances StepRules takes."""
         frame = self._state[self._minuend] - self._state[self._subtrahend]  # (n_uavs, obs_dim) float64
-        # Columns 4.. are the offsets to [targets, other UAVs, threats]: (n_uavs, n_entities - 1) distances.
+        # The relative columns are the offsets to [targets, other UAVs, threats]: (n_uavs, n_entities - 1) distances.
         dx, dy = frame.ravel()[self._offset_planes]
         return frame.astype(np.float32), np.hypot(dx, dy)
 

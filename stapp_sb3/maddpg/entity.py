@@ -330,12 +330,13 @@ class EntityPolicy(MADDPGPolicy):
 
 
 def mutapp_layout(obs_dim: int, n_agents: int, n_targets: int | None = None) -> EntityLayout:
-    """MUTAPP's layout for ``n_agents`` UAVs (``n_targets``: None = as many): the threats fill what is left."""
+    """MUTAPP's layout (``stapp_sb3.envs.layout.ObservationLayout``) for ``n_agents`` UAVs (``n_targets``: None = as
+    many): the threats fill what is left."""
+    from stapp_sb3.envs.layout import ObservationLayout  # here only: the rest of maddpg/ knows nothing of MUTAPP
+
     n_targets = n_agents if n_targets is None else n_targets
-    rest = obs_dim - OWN_COLUMNS - ENTITY_COLUMNS * (n_targets + n_agents - 1)
-    if rest < 0 or rest % ENTITY_COLUMNS:
-        raise ValueError(
-            f"entity_layout: an observation of size {obs_dim} is not MUTAPP's for {n_agents} UAVs and {n_targets} "
-            "targets; give entity_layout=[n_goals, n_teammates, n_obstacles]"
-        )
-    return EntityLayout(n_targets, n_agents - 1, rest // ENTITY_COLUMNS)
+    try:
+        layout = ObservationLayout.with_threats_from(obs_dim, n_agents, n_targets)
+    except ValueError as error:
+        raise ValueError(f"entity_layout: {error}; give entity_layout=[n_goals, n_teammates, n_obstacles]") from None
+    return EntityLayout(layout.n_targets, layout.n_uavs - 1, layout.n_threats)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from stapp_sb3.envs.layout import ObservationLayout
 from stapp_sb3.planners.tangent_graph import (
     TangentGraph,
     best_assignment,
@@ -66,6 +67,7 @@ class ClassicalPlanner:
         assignment_bonus: float = 0.2,
     ) -> None:
         self.name = "classical"
+        self.observation_layout = ObservationLayout(n_uavs, n_targets, n_threats)
         self.n_uavs = n_uavs
         self.n_targets = n_targets
         self.n_threats = n_threats
@@ -78,10 +80,6 @@ class ClassicalPlanner:
         self.separation_rounds = separation_rounds
         self.arrival_radius = arrival_radius
         self.assignment_bonus = assignment_bonus
-        # Observation layout: [velocity 2, position 2, targets 2 n_T, other UAVs 2 (n_U - 1), threats 2 n_D].
-        self._targets_at = slice(4, 4 + 2 * n_targets)
-        threats_start = 4 + 2 * n_targets + 2 * (n_uavs - 1)
-        self._threats_at = slice(threats_start, threats_start + 2 * n_threats)
         self._previous_targets: np.ndarray | None = None
         self.assignment = np.full(n_uavs, -1)
 
@@ -89,7 +87,8 @@ class ClassicalPlanner:
     def for_env(cls, env: Any, **margins: Any) -> ClassicalPlanner:
         """A planner with the geometry of a MUTAPP env (``raw_env``): counts, radii, speed limit, time step;
         ``margins``: the keyword arguments after ``dt``."""
-        return cls(env.n_uavs, env.n_targets, env.n_threats, dict(env.sizes), env.max_speed, env.dt, **margins)
+        layout = env.observation_layout
+        return cls(layout.n_uavs, layout.n_targets, layout.n_threats, dict(env.sizes), env.max_speed, env.dt, **margins)
 
     def reset(self) -> None:
         self._previous_targets = None
@@ -98,9 +97,10 @@ class ClassicalPlanner:
     def act(self, observations: np.ndarray) -> np.ndarray:
         """(n_uavs, obs_dim) observations -> (n_uavs, 2) actions in the unit disc."""
         observations = np.asarray(observations, dtype=np.float64)
-        uavs = observations[:, 2:4]
-        targets = uavs[0] + observations[0, self._targets_at].reshape(-1, 2)
-        threats = uavs[0] + observations[0, self._threats_at].reshape(-1, 2)
+        layout = self.observation_layout
+        uavs = observations[:, layout.position]
+        targets = uavs[0] + layout.targets_of(observations[0])
+        threats = uavs[0] + layout.threats_of(observations[0])
         # Lead moving targets by one step: where they will be when this step's move is made.
         velocities = np.zeros_like(targets) if self._previous_targets is None else targets - self._previous_targets
         self._previous_targets = targets
