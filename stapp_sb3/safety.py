@@ -15,8 +15,9 @@ it.
 
 A UAV keeps the way round a threat it first slid (its turn, remembered per threat until it is one step clear of
 that disc): a policy that steers at a threat's centre, its target right behind it, otherwise slides one way and back
-the next step and stays there for the rest of the episode (7 of the 9 failures of ``maddpg-n3d2`` on 500 generated
-layouts). A UAV wedged between two discs whose gap it cannot pass turns away from the second disc, round the pair.
+the next step and stays there for the rest of the episode (7 of the 9 failures of ``matd3-assign-n3d2`` on 500
+generated layouts). A UAV wedged between two discs whose gap it cannot pass turns away from the second disc, round the
+pair.
 The filter therefore has a state: ``reset`` it at the start of every episode.
 
 ``SafetyFilter`` wraps a policy (``stapp evaluate --policy NAME+shield``); ``ShieldedActions`` puts the same filter
