@@ -20,7 +20,8 @@ import numpy as np
 import torch as th
 
 from stapp_sb3.envs.mutapp import raw_env
-from stapp_sb3.maddpg.entity import EntityActor, mutapp_layout
+from stapp_sb3.envs.layout import ObservationLayout
+from stapp_sb3.maddpg.entity import EntityActor, EntityLayout, mutapp_layout
 from stapp_sb3.planners.classical import ClassicalPlanner
 
 
@@ -151,17 +152,18 @@ def imitate(
         }
         history.append(record)
         tcr = ", ".join(f"N={n}: {value:.2f}" for n, value in record["student_tcr"].items()) or "teacher only"
-        nll = "-" if record["assignment_nll"] is None else f"{record['assignment_nll']:.3f}"
+        nll_text = "-" if record["assignment_nll"] is None else f"{record['assignment_nll']:.3f}"
         log(
-            f"imitation round {round_index}: loss {record['loss']:.4f} (assignment NLL {nll}), student TCR {tcr},"
+            f"imitation round {round_index}: loss {record['loss']:.4f} (assignment NLL {nll_text}), student TCR {tcr},"
             f" {record['seconds']} s"
         )
     return history
 
 
-def _layout(world: tuple[int, int]) -> Any:
+def _layout(world: tuple[int, int]) -> EntityLayout:
+    """The entity layout of MUTAPP's observation with N UAVs and targets and the given threats."""
     n_uavs, n_threats = world
-    return mutapp_layout(4 + 2 * (2 * n_uavs - 1) + 2 * n_threats, n_uavs)
+    return mutapp_layout(ObservationLayout(n_uavs, n_uavs, n_threats).obs_dim, n_uavs)
 
 
 def _episode(
