@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.layout import ObservationLayout
+from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.maddpg.entity import EntityActor, EntityLayout, mutapp_layout
 from stapp_sb3.planners.classical import ClassicalPlanner
 
