@@ -38,9 +38,12 @@ class ImitationConfig:
     teacher_decay: float = 0.5
     n_uavs: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
     n_threats: tuple[int, ...] = (2, 4)
-    teacher_path_margin: float = 0.03
-    teacher_threat_margin: float = 0.005
-    teacher_arrival_radius: float = 0.08
+    # The teacher keeps wider margins than the classical planner's own (0.03, 0.005, 0.12) and stops nearer the
+    # target's centre (0.08): the student's errors then land in the margins, not in collisions or short of arrival.
+    teacher_path_margin: float = 0.07
+    teacher_threat_margin: float = 0.03
+    teacher_uav_separation: float = 0.16
+    teacher_arrival_radius: float = 0.03
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes_per_round", "gradient_steps_per_round", "batch_size"):
@@ -113,6 +116,7 @@ def imitate(
                 envs[world],
                 path_margin=config.teacher_path_margin,
                 threat_margin=config.teacher_threat_margin,
+                uav_separation=config.teacher_uav_separation,
                 arrival_radius=config.teacher_arrival_radius,
             )
             observations, actions, targets, complete = _episode(

@@ -607,7 +607,8 @@ def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) ->
         n_threats=tuple(config.imitation_n_threats),
     )
     env_kwargs = {key: value for key, value in config.env_kwargs.items() if key not in ("n_uavs", "n_threats")}
-    history = imitate(policy.actor, imitation, env_kwargs, config.seed, print if config.verbose else _quiet)
+    log = functools.partial(print, flush=True) if config.verbose else _quiet
+    history = imitate(policy.actor, imitation, env_kwargs, config.seed, log)
     policy.actor_target.load_state_dict(policy.actor.state_dict())
     write_json_atomic(run_dir / "imitation.json", {"config": dataclasses.asdict(imitation), "rounds": history})
 

@@ -123,7 +123,10 @@ def test_imitation_brings_the_student_to_the_teacher():
         ImitationConfig(teacher_decay=2.0)
 
 
-def test_stapp_train_imitates_then_saves_and_evaluates(tmp_path):
+def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path, monkeypatch):
+    from stapp_sb3.envs.mutapp import raw_env
+    from stapp_sb3.policy import EntityModelPolicy, load_policy
+    from stapp_sb3.pretrained import ship as ship_module
     from stapp_sb3.training import TrainConfig, train
 
     config = TrainConfig(
@@ -149,6 +152,14 @@ def test_stapp_train_imitates_then_saves_and_evaluates(tmp_path):
     assert (tmp_path / "run" / "final_model.zip").is_file()
     assert len(result.eval_history) == 1 and 0 <= result.eval_history[0]["tcr"] <= 1
     assert list((tmp_path / "run" / "checkpoints").glob("model_0_steps.zip"))
+    monkeypatch.setattr(ship_module, "PRETRAINED_DIR", tmp_path)
+    monkeypatch.setattr(ship_module, "MANIFEST", tmp_path / "manifest.json")
+    monkeypatch.setattr(ship_module, "manifest", lambda: {})
+    entry = ship_module.ship(tmp_path / "run", "joint-n6d4", "final_model.zip", world={"n_uavs": 6, "n_threats": 4})
+    assert entry["env"]["n_uavs"] == 6 and entry["env"]["n_threats"] == 4 and entry["observation_encoding"] == "spec"
+    assert entry["notes"].startswith("Flies n_uavs 6, n_threats 4; its run trained it with n_uavs 3, n_threats 2")
+    assert "--policy entity" in entry["train_command"] and "--imitation-rounds 1" in entry["train_command"]
+    assert isinstance(load_policy(str(tmp_path / "joint-n6d4.zip"), raw_env(n_uavs=6, n_threats=4)), EntityModelPolicy)
     with pytest.raises(ValueError, match="imitation_rounds"):
         TrainConfig(imitation_rounds=1).validate()
     with pytest.raises(ValueError, match="observation_encoding spec"):

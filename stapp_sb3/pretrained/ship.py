@@ -5,7 +5,8 @@ entry from the run folder: the ``stapp train`` command that reproduces it (the c
 defaults), seed, algorithm, wall time, timesteps, git revision, and the sha256 of the shipped zip (checked before
 every load of the name). ``--safety-filter`` ships a model trained without the filter so that it flies behind it
 (``model.safety_filter = True``; the manifest says so);
-``--arrival-radius R`` sets the arrival hold it flies with (``stapp_sb3.arrival``; default: the run's).
+``--arrival-radius R`` sets the arrival hold it flies with (``stapp_sb3.arrival``; default: the run's);
+``--n-uavs N --n-threats D`` ship a model that flies any counts (the entity policy) for another world than its run's.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def ship(
     safety_filter: bool = False,
     notes: str = "",
     arrival_radius: float | None = None,
+    world: dict[str, int] | None = None,
 ) -> dict:
     source = run_dir / model_file
     if not source.is_file():
@@ -64,12 +66,13 @@ def ship(
         model.arrival_radius = arrival_radius  # type: ignore[attr-defined]
     if safety_filter:
         model.safety_filter = True  # type: ignore[attr-defined]
-    model_policy(model, name, raw_env(**config.env_kwargs))  # refuses what it could not fly, before anything is written
+    env_kwargs = {**config.env_kwargs, **(world or {})}
+    model_policy(model, name, raw_env(**env_kwargs))  # refuses what it could not fly, before anything is written
     entry = {
         "file": f"{name}.zip",
         "algo": config.algo,
         "seed": config.seed,
-        "env": config.env_kwargs,
+        "env": env_kwargs,
         "train_command": train_command(config),
         "model": model_file,
         "timesteps": info.get("timesteps"),
@@ -81,7 +84,11 @@ def ship(
         "safety_filter": "trained behind it" if config.shield else ("added at shipping" if safety_filter else "none"),
         "arrival_radius": getattr(model, "arrival_radius", 0.0),
     }
-    if notes:
+    if world:
+        flown = ", ".join(f"{key} {value}" for key, value in world.items())
+        trained = ", ".join(f"{key} {config.env_kwargs[key]}" for key in world)
+        entry["notes"] = f"Flies {flown}; its run trained it with {trained} in the env. {notes}".strip()
+    elif notes:
         entry["notes"] = notes
     with atomic_path(PRETRAINED_DIR / entry["file"]) as temporary:
         if changed:
@@ -103,8 +110,11 @@ def main() -> None:
     parser.add_argument(
         "--arrival-radius", type=float, metavar="R", help="the arrival hold it flies with (0: off; default: the run's)"
     )
+    parser.add_argument("--n-uavs", type=int, help="the N it flies, if not the run's (models that fly any N only)")
+    parser.add_argument("--n-threats", type=int, help="the threats it flies, if not the run's (as --n-uavs)")
     args = parser.parse_args()
-    entry = ship(args.run_dir, args.name, args.model, args.safety_filter, args.notes, args.arrival_radius)
+    world = {key: value for key, value in (("n_uavs", args.n_uavs), ("n_threats", args.n_threats)) if value is not None}
+    entry = ship(args.run_dir, args.name, args.model, args.safety_filter, args.notes, args.arrival_radius, world)
     print(json.dumps(entry, indent=1))
 
 
