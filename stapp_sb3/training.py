@@ -591,7 +591,8 @@ def resume_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorit
 
 def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) -> None:
     """DAgger from the classical planner into the entity actor (``stapp_sb3.imitation``), before any RL; its
-    record per round in ``run_dir/imitation.json``. The target actor starts as the imitated one."""
+    record per round in ``run_dir/imitation.json``, its seconds in ``run_info.json`` (``imitation_seconds``, and
+    counted in ``wall_seconds``). The target actor starts as the imitated one."""
     from stapp_sb3.imitation import ImitationConfig, imitate
     from stapp_sb3.maddpg.entity import EntityPolicy
 
@@ -611,6 +612,12 @@ def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) ->
     history = imitate(policy.actor, imitation, env_kwargs, config.seed, log)
     policy.actor_target.load_state_dict(policy.actor.state_dict())
     write_json_atomic(run_dir / "imitation.json", {"config": dataclasses.asdict(imitation), "rounds": history})
+    seconds = history[-1]["seconds"] if history else 0.0  # the run's wall time counts the imitation's
+    info = _read_run_info(run_dir / "run_info.json")
+    _write_run_info(
+        run_dir / "run_info.json",
+        {"wall_seconds": float(info.get("wall_seconds", 0.0)) + seconds, "imitation_seconds": seconds},
+    )
 
 
 def _quiet(message: str) -> None:

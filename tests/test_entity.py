@@ -152,6 +152,8 @@ def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path,
     assert (tmp_path / "run" / "final_model.zip").is_file()
     assert len(result.eval_history) == 1 and 0 <= result.eval_history[0]["tcr"] <= 1
     assert list((tmp_path / "run" / "checkpoints").glob("model_0_steps.zip"))
+    info = json.loads((tmp_path / "run" / "run_info.json").read_text())
+    assert info["wall_seconds"] >= info["imitation_seconds"] == imitation["rounds"][-1]["seconds"] > 0
     monkeypatch.setattr(ship_module, "PRETRAINED_DIR", tmp_path)
     monkeypatch.setattr(ship_module, "MANIFEST", tmp_path / "manifest.json")
     monkeypatch.setattr(ship_module, "manifest", lambda: {})

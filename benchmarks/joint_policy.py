@@ -1,0 +1,86 @@
+"""The learned joint policies against their targets (issue #30) and the classical planner, on the shipped public sets
+and on held-out layouts of the same distributions, flown exactly as shipped.
+
+    python benchmarks/joint_policy.py --out docs/results/joint.md
+
+Held-out layouts: ``--held-out`` random layouts per world from ``--seed`` (the env's own spawning, as the public sets
+were drawn; not the seeds of the public sets, nor of the imitation's episodes, which draw theirs from the training
+seed). Prints the table and writes it to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.envs.scenario import generate_scenarios, load_scenarios
+from stapp_sb3.evaluation import evaluate, scenario_env_config
+from stapp_sb3.policy import load_policy
+from stapp_sb3.pretrained import manifest
+
+# world -> (public set, joint policy, TCR >=, CPBAA <=, CPBAT <=, distance ratio <=), the targets of issue #30
+TARGETS = {
+    "n3d2": ("public-n3d2", "joint-n3d2", 0.99, 0.001, 0.002, 1.15),
+    "n5d4": ("public-n5d4", "joint-n5d4", 0.97, 0.002, 0.003, 1.20),
+    "n10d4": ("public-n10d4", "joint-n10d4", 0.90, 0.003, 0.005, 1.25),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--held-out", type=int, default=1000, help="held-out layouts per world")
+    parser.add_argument("--seed", type=int, default=30, help="seed of the held-out layouts")
+    parser.add_argument("--worlds", nargs="+", default=list(TARGETS), choices=list(TARGETS))
+    parser.add_argument("--out", type=Path, help="markdown file to write the table to")
+    args = parser.parse_args()
+
+    lines = [
+        "| world | layouts | policy | TCR | CPBAA | CPBAT | distance ratio | targets met | seconds |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for world in args.worlds:
+        public_set, joint, *limits = TARGETS[world]
+        public = load_scenarios(public_set)
+        env_config = scenario_env_config(public)
+        held_out = generate_scenarios(args.held_out, seed=args.seed, n_uavs=public.n_uavs, n_threats=public.n_threats)
+        for layouts, label in ((public, f"{public_set} ({len(public)})"), (held_out, f"held out ({args.held_out})")):
+            for spec in (joint, "classical"):
+                started = time.perf_counter()
+                summary = evaluate(load_policy(spec, raw_env(**env_config)), layouts, env_config).summary
+                met = _targets_met(summary, limits) if spec == joint else "-"
+                ratio = "-" if summary["distance_ratio"] is None else f"{summary['distance_ratio']:.3f}"
+                lines.append(
+                    f"| {world} | {label} | {spec} | {summary['tcr']:.1%} | {summary['cpbaa']:.3%} | "
+                    f"{summary['cpbat']:.3%} | {ratio} | {met} | "
+                    f"{time.perf_counter() - started:.0f} |"
+                )
+                print(lines[-1], flush=True)
+    revisions = sorted({manifest().get(TARGETS[world][1], {}).get("git_revision", "?") for world in args.worlds})
+    text = "\n".join(lines) + "\n"
+    if args.out:
+        args.out.write_text(
+            f"Command: `python benchmarks/joint_policy.py --held-out {args.held_out} --seed {args.seed}`; models "
+            f"trained at revision {', '.join(revisions)}.\n\n{text}"
+        )
+    print(text)
+
+
+def _targets_met(summary: dict, limits: list[float]) -> str:
+    tcr, cpbaa, cpbat, ratio = limits
+    failed = [
+        name
+        for name, ok in (
+            (f"TCR >= {tcr:.0%}", summary["tcr"] >= tcr),
+            (f"CPBAA <= {cpbaa:.1%}", summary["cpbaa"] <= cpbaa),
+            (f"CPBAT <= {cpbat:.1%}", summary["cpbat"] <= cpbat),
+            (f"ratio <= {ratio}", (summary["distance_ratio"] or float("inf")) <= ratio),
+        )
+        if not ok
+    ]
+    return "all" if not failed else "not " + ", ".join(failed)
+
+
+if __name__ == "__main__":
+    main()
