@@ -22,11 +22,25 @@ from stapp_sb3.atomic_write import write_text_atomic
 ConfigT = TypeVar("ConfigT")
 
 
-def option(default: Any, help: str, choices: tuple[Any, ...] | None = None) -> Any:
-    """A dataclass field with its help text (and allowed values, if any)."""
+def option(
+    default: Any,
+    help: str,
+    choices: tuple[Any, ...] | None = None,
+    metavar: str | None = None,
+    default_help: str | None = None,
+) -> Any:
+    """A dataclass field with its help text (and allowed values, if any). ``metavar`` names the flag's value in
+    ``--help``; ``default_help`` is what ``--help`` says of the default in place of its value (e.g. "the model's own"
+    for a None that defers to the model; "": nothing)."""
+    metadata = {"help": help, "choices": choices, "metavar": metavar, "default_help": default_help}
     if isinstance(default, list):
-        return dataclasses.field(default_factory=lambda: list(default), metadata={"help": help, "choices": choices})
-    return dataclasses.field(default=default, metadata={"help": help, "choices": choices})
+        return dataclasses.field(default_factory=lambda: list(default), metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def flag(name: str) -> str:
+    """A field's command-line flag: ``n_uavs`` -> ``--n-uavs``."""
+    return "--" + name.replace("_", "-")
 
 
 def _field_types(cls: type) -> dict[str, Any]:
@@ -117,25 +131,34 @@ def save_yaml(path: str | Path, config: Any) -> None:
     write_text_atomic(path, yaml.safe_dump(dataclasses.asdict(config), sort_keys=False))
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
-    """One ``--flag`` per field (underscores become dashes); flags not given stay absent from the namespace."""
+def add_config_arguments(
+    parser: argparse.ArgumentParser, cls: type, title: str | None = None, required: tuple[str, ...] = ()
+) -> None:
+    """One ``--flag`` per field (underscores become dashes), in a group named ``title``; flags not given stay absent
+    from the namespace; the fields named in ``required`` are flags the command line must give."""
     hints = _field_types(cls)
-    group = parser.add_argument_group(f"{cls.__name__} options (also YAML keys of --config)")
+    group = parser.add_argument_group(title or f"{cls.__name__} options (also YAML keys of --config)")
     for field in dataclasses.fields(cls):
         base, optional = _split_optional(hints[field.name])
-        flag = "--" + field.name.replace("_", "-")
         default = field.default if field.default is not dataclasses.MISSING else field.default_factory()  # type: ignore[misc,operator]
-        help_text = f"{field.metadata.get('help', '')} (default: {default})"
+        shown = field.metadata.get("default_help")
+        help_text = field.metadata.get("help", "") + (
+            "" if shown == "" else f" (default: {default if shown is None else shown})"
+        )
         kwargs: dict[str, Any] = {"dest": field.name, "default": argparse.SUPPRESS, "help": help_text}
+        if field.name in required:
+            kwargs["required"] = True
+        if field.metadata.get("metavar"):
+            kwargs["metavar"] = field.metadata["metavar"]
         if field.metadata.get("choices"):
             kwargs["choices"] = field.metadata["choices"]
         if base is bool:
-            group.add_argument(flag, action=argparse.BooleanOptionalAction, **kwargs)
+            group.add_argument(flag(field.name), action=argparse.BooleanOptionalAction, **kwargs)
         elif typing.get_origin(base) is list:
             (item_type,) = typing.get_args(base)
-            group.add_argument(flag, nargs="+", type=item_type, **kwargs)
+            group.add_argument(flag(field.name), nargs="+", type=item_type, **kwargs)
         else:
-            group.add_argument(flag, type=_none_or(base) if optional else base, **kwargs)
+            group.add_argument(flag(field.name), type=_none_or(base) if optional else base, **kwargs)
 
 
 def _none_or(base: type) -> Any:

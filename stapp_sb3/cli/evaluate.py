@@ -7,15 +7,9 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from stapp_sb3.cli._flight_options import (
-    ENV_DEFAULTS,
-    MAX_STEPS_HELP,
-    POLICY_HELP,
-    SIGMA_HELP,
-    TORCH_THREADS_HELP,
-    env_as_trained,
-    set_torch_threads,
-)
+from stapp_sb3.cli._flight_options import env_as_trained, set_torch_threads
+from stapp_sb3.config import add_config_arguments
+from stapp_sb3.eval_config import ENV_DEFAULTS, EvalConfig, eval_config_from_args
 
 if TYPE_CHECKING:
     from stapp_sb3.evaluation import EvaluationResult
@@ -26,31 +20,15 @@ HELP = (
     "evaluate a policy on a scenario set: TCR, CPBAA, CPBAT, distance ratio, steps, decision time; or --list the"
     " shipped policies and scenario sets"
 )
-# Flags that describe random layouts: a scenario file fixes these itself.
-LAYOUT_FLAGS = {
-    "n_uavs": "--n-uavs",
-    "n_targets": "--n-targets",
-    "n_threats": "--n-threats",
-    "target_speed": "--target-speed",
-}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--list", action="store_true", help="print the shipped policies, what they fly, and the sets")
-    parser.add_argument("--policy", metavar="SPEC", help=POLICY_HELP + " (required unless --list)")
     parser.add_argument(
-        "--scenarios", metavar="FILE|NAME", help="stapp-scenarios/1 file, or a shipped set (stapp scenarios --list)"
+        "--list",
+        action="store_true",
+        help="print the shipped policies, what they fly, and the sets (no --policy needed)",
     )
-    parser.add_argument("--episodes", type=int, metavar="N", help="evaluate on N random layouts instead of a file")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random layouts and of the random policy")
-    parser.add_argument("--n-uavs", type=int, help="UAVs of the random layouts (default: the model's N, else 3)")
-    parser.add_argument("--n-targets", type=int, help="targets of the random layouts (default: as many as UAVs)")
-    parser.add_argument("--n-threats", type=int, help="threats of the random layouts (default: the model's, else 2)")
-    parser.add_argument("--target-speed", type=float, help="target speed of the random layouts (default 0)")
-    parser.add_argument("--sigma", type=float, help=SIGMA_HELP)
-    parser.add_argument("--max-steps", type=int, help=MAX_STEPS_HELP)
-    parser.add_argument("--device", default="cpu", help="torch device of a model policy (default cpu)")
-    parser.add_argument("--torch-threads", type=int, default=1, metavar="K", help=TORCH_THREADS_HELP)
+    add_config_arguments(parser, EvalConfig, "flight options (EvalConfig, shared with stapp record)")
     parser.add_argument(
         "--arrival-radius",
         type=float,
@@ -80,21 +58,19 @@ def _same_file(first: str, second: str) -> bool:
     return os.path.exists(first) and os.path.exists(second) and os.path.samefile(first, second)
 
 
-def _check_flags(args: argparse.Namespace) -> None:
+def _check_outputs(args: argparse.Namespace, config: EvalConfig) -> None:
+    """Refuse ``--out`` and ``--mcap`` paths that cannot be written or would overwrite an input
+    (``EvalConfig.validate`` checks the shared flags)."""
     from stapp_sb3.envs.scenario import resolve_scenarios
 
-    if (args.scenarios is None) == (args.episodes is None):
-        raise ValueError("give exactly one of --scenarios FILE and --episodes N")
-    if args.episodes is not None and args.episodes < 1:
-        raise ValueError(f"--episodes: expected a positive integer, got {args.episodes}")
-    if args.scenarios is not None:
-        given = [flag for name, flag in LAYOUT_FLAGS.items() if getattr(args, name) is not None]
-        if given:
-            raise ValueError(f"{given[0]}: only with --episodes (a scenario file sets the counts itself)")
     if args.out is not None and args.out == args.mcap:
         raise ValueError(f"--out and --mcap: both name {args.out}")
     for flag, path in (("--out", args.out), ("--mcap", args.mcap)):
-        if path is not None and args.scenarios is not None and _same_file(path, str(resolve_scenarios(args.scenarios))):
+        if (
+            path is not None
+            and config.scenarios is not None
+            and _same_file(path, str(resolve_scenarios(config.scenarios)))
+        ):
             raise ValueError(f"{flag} {path}: is the --scenarios file; the result would overwrite it")
     _check_output("--out", args.out)
     _check_output("--mcap", args.mcap)
@@ -133,7 +109,9 @@ def list_shipped(args: argparse.Namespace) -> int:
     from stapp_sb3.pretrained import ALIASES, manifest
 
     given = [
-        f"--{name}" for name in ("policy", "scenarios", "episodes", "out", "mcap") if getattr(args, name) is not None
+        f"--{name}"
+        for name in ("policy", "scenarios", "episodes", "out", "mcap")
+        if getattr(args, name, None) is not None  # a flag of EvalConfig's not given is absent from args
     ]
     if given:
         raise ValueError(f"--list and {given[0]}: give one of them")
@@ -147,30 +125,30 @@ def list_shipped(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.list:
         return list_shipped(args)
-    if args.policy is None:
+    if getattr(args, "policy", None) is None:
         raise ValueError("--policy SPEC: required (or --list)")
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.envs.scenario import load_scenarios
     from stapp_sb3.evaluation import evaluate, evaluate_random, format_summary, scenario_env_config, write_evaluation
     from stapp_sb3.policy import load_policy
 
-    set_torch_threads(args.torch_threads)
-
-    _check_flags(args)
+    config = eval_config_from_args(args)
+    set_torch_threads(config.torch_threads)
+    _check_outputs(args, config)
     if args.mcap is not None:
         import stapp_sb3.recording  # noqa: F401  (an MCAP writer that cannot load fails before any work)
-    scenario_set = load_scenarios(args.scenarios) if args.scenarios is not None else None
+    scenario_set = load_scenarios(config.scenarios) if config.scenarios is not None else None
     if scenario_set is not None:
-        as_trained = env_as_trained(args, ("sigma", "max_steps"))
+        as_trained = env_as_trained(config, ("sigma", "max_steps"))
         env_config = scenario_env_config(scenario_set, as_trained["sigma"], as_trained["max_steps"])
     else:
-        env_config = env_as_trained(args, tuple(ENV_DEFAULTS))
-    policy = load_policy(args.policy, raw_env(**env_config), args.seed, args.device, args.arrival_radius)
+        env_config = env_as_trained(config, tuple(ENV_DEFAULTS))
+    policy = load_policy(config.policy_spec, raw_env(**env_config), config.seed, config.device, args.arrival_radius)
     result: EvaluationResult
     if scenario_set is not None:
-        result = evaluate(policy, scenario_set, env_config, args.policy, args.scenarios)
-    else:
-        result = evaluate_random(policy, args.episodes, args.seed, env_config, args.policy)
+        result = evaluate(policy, scenario_set, env_config, config.policy_spec, config.scenarios)
+    elif config.episodes is not None:  # EvalConfig.validate: one of the two
+        result = evaluate_random(policy, config.episodes, config.seed, env_config, config.policy_spec)
     print(format_summary(result))
     if args.out is not None:
         write_evaluation(args.out, result)
@@ -180,9 +158,9 @@ def run(args: argparse.Namespace) -> int:
 
         metadata = {
             "env_config": result.env_config,
-            "policy": args.policy,
-            "seed": args.seed,
-            "scenarios": args.scenarios,
+            "policy": config.policy,
+            "seed": config.seed,
+            "scenarios": config.scenarios,
         }
         write_mcap(args.mcap, result.records, metadata)
         print(f"episodes: {args.mcap}")
