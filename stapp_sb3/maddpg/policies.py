@@ -94,7 +94,7 @@ class NarrowBaddbmm(th.autograd.Function):
     autograd's weight gradient ``inputs^T @ grad`` (an output of fan_in x fan_out) are slow on this machine (AMD
     EPYC, torch 2.13's MKL) where the same products with the narrow side first are not: the forward reads the
     weight transposed in memory, the backward computes ``(grad^T @ inputs)^T``. The actors' output layer at N = 5
-    runs forward and backward 2.6x faster so (``benchmarks/narrow_layers.py``, ``docs/benchmarks.md``). Same maths;
+    runs forward and backward 2.42x faster so (``benchmarks/narrow_layers.py``, ``docs/benchmarks.md``). Same maths;
     the sums run in another order, so results agree to float rounding. Shapes: bias (members, 1, fan_out), inputs
     (members, batch, fan_in) -> (members, batch, fan_out)."""
 
