@@ -32,7 +32,7 @@ class ImitationConfig:
     rounds: int = 0
     episodes_per_round: int = 200
     gradient_steps_per_round: int = 400
-    batch_size: int = 128
+    batch_size: int = 256
     learning_rate: float = 1e-3
     assignment_weight: float = 0.1
     teacher_decay: float = 0.5

@@ -114,6 +114,7 @@ class TrainConfig:
     )
     imitation_episodes: int = option(100, "episodes flown per imitation round, N drawn from imitation_n_uavs")
     imitation_gradient_steps: int = option(1000, "gradient steps per imitation round")
+    imitation_batch_size: int = option(256, "labelled observations per world (N, threats) in each imitation step")
     imitation_n_uavs: list[int] = option([3, 4, 5, 6, 7, 8, 9, 10], "the N of the imitation episodes")
     imitation_n_threats: list[int] = option([2, 4], "the threat counts of the imitation episodes")
     uav_penalty_head: float | None = option(
@@ -147,6 +148,7 @@ class TrainConfig:
             "n_envs",
             "imitation_episodes",
             "imitation_gradient_steps",
+            "imitation_batch_size",
             "buffer_size",
             "batch_size",
             "train_freq",

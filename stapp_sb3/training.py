@@ -604,6 +604,7 @@ def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) ->
         rounds=config.imitation_rounds,
         episodes_per_round=config.imitation_episodes,
         gradient_steps_per_round=config.imitation_gradient_steps,
+        batch_size=config.imitation_batch_size,
         n_uavs=tuple(config.imitation_n_uavs),
         n_threats=tuple(config.imitation_n_threats),
     )
