@@ -14,6 +14,8 @@ import argparse
 import time
 from pathlib import Path
 
+import torch as th
+
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import generate_scenarios, load_scenarios
 from stapp_sb3.evaluation import evaluate, scenario_env_config
@@ -34,7 +36,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=30, help="seed of the held-out layouts")
     parser.add_argument("--worlds", nargs="+", default=list(TARGETS), choices=list(TARGETS))
     parser.add_argument("--out", type=Path, help="markdown file to write the table to")
+    parser.add_argument("--torch-threads", type=int, default=1, help="as stapp evaluate's default")
     args = parser.parse_args()
+    # The same threads as stapp evaluate: the sums of a matmul run in another order on other thread counts, and a
+    # policy's trajectory can part from the same policy's a few rounding steps later.
+    th.set_num_threads(args.torch_threads)
 
     lines = [
         "| world | layouts | policy | TCR | CPBAA | CPBAT | distance ratio | targets met | seconds |",
@@ -61,7 +67,8 @@ def main() -> None:
     text = "\n".join(lines) + "\n"
     if args.out:
         args.out.write_text(
-            f"Command: `python benchmarks/joint_policy.py --held-out {args.held_out} --seed {args.seed}`; models "
+            f"Command: `python benchmarks/joint_policy.py --held-out {args.held_out} --seed {args.seed}` (torch on "
+            f"{args.torch_threads} thread); models "
             f"trained at revision {', '.join(revisions)}.\n\n{text}"
         )
     print(text)

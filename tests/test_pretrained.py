@@ -21,13 +21,18 @@ from stapp_sb3.pretrained import ALIASES, PRETRAINED_DIR, manifest, verified_mod
 from stapp_sb3.safe_load import file_sha256
 
 # Shipped name -> (public scenario set, least TCR, most CPBAA, most CPBAT, largest distance ratio): the targets of
-# issue 4, which every shipped policy meets on its public set (TCR: the target, or the measured TCR at shipping
+# issue 4, which every shipped hybrid policy meets on its public set (TCR: the target, or the measured TCR at shipping
 # minus one episode where that is higher; the moving set has no distance ratio).
 EXPECTED = {
     "matd3-assign-n3d2": ("public-n3d2.json", 0.99, 0.0010, 0.0020, 1.15),
     "matd3-assign-n3d2-moving": ("public-n3d2-moving.json", 0.99, 0.0020, 0.0090, None),
     "matd3-assign-n5d4": ("public-n5d4.json", 0.96, 0.0020, 0.0030, 1.25),
     "td3-assign-n5d4": ("public-n5d4.json", 0.95, 0.0020, 0.0030, 1.25),
+    # The learned joint policy (one model, three names): what it measured at shipping, not yet issue #30's targets
+    # (docs/results/joint.md); evaluation is deterministic, so these guard against a change in how it flies.
+    "joint-n3d2": ("public-n3d2.json", 0.99, 0.0018, 0.0024, 1.19),
+    "joint-n5d4": ("public-n5d4.json", 0.96, 0.0161, 0.0035, 1.28),
+    "joint-n10d4": ("public-n10d4.json", 0.90, 0.0311, 0.0013, 1.49),
 }
 
 
@@ -43,7 +48,9 @@ def test_manifest_lists_every_shipped_zip():
 @pytest.mark.parametrize("name", sorted(manifest()))
 def test_every_shipped_name_loads_its_verified_file(name):
     assert verified_model_file(name) == PRETRAINED_DIR / f"{name}.zip"
-    assert load_policy(name, raw_env(**manifest()[name]["env"])).name == f"{name}+shield"
+    behind_filter = manifest()[name]["safety_filter"] != "none"  # the hybrids; the joint policy flies alone
+    expected = f"{name}+shield" if behind_filter else name
+    assert load_policy(name, raw_env(**manifest()[name]["env"])).name == expected
 
 
 def test_old_names_are_aliases_of_current_ones():
@@ -153,8 +160,20 @@ def test_a_shipped_zip_without_a_recorded_sha256_is_refused(pretrained_copy):
         load_policy("matd3-assign-n3d2", raw_env(n_uavs=3, n_threats=2))
 
 
+@pytest.fixture
+def one_torch_thread():
+    """As ``stapp evaluate`` flies (``--torch-threads 1``): on other thread counts a matmul sums in another order, and
+    the joint policy's trajectories part after a few rounding steps."""
+    import torch as th
+
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)
+
+
 @pytest.mark.parametrize("name", sorted(EXPECTED))
-def test_shipped_policy_quality(scenario_dir, name):
+def test_shipped_policy_quality(scenario_dir, name, one_torch_thread):
     scenario_file, minimum_tcr, most_cpbaa, most_cpbat, largest_ratio = EXPECTED[name]
     scenarios = load_scenarios(scenario_dir / scenario_file)
     env_config = scenario_env_config(scenarios)
