@@ -11,7 +11,6 @@ seed). Prints the table and writes it to ``--out``.
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import torch as th
@@ -43,8 +42,8 @@ def main() -> None:
     th.set_num_threads(args.torch_threads)
 
     lines = [
-        "| world | layouts | policy | TCR | CPBAA | CPBAT | distance ratio | targets met | seconds |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| world | layouts | policy | TCR | CPBAA | CPBAT | distance ratio | targets met |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for world in args.worlds:
         public_set, joint, *limits = TARGETS[world]
@@ -53,14 +52,12 @@ def main() -> None:
         held_out = generate_scenarios(args.held_out, seed=args.seed, n_uavs=public.n_uavs, n_threats=public.n_threats)
         for layouts, label in ((public, f"{public_set} ({len(public)})"), (held_out, f"held out ({args.held_out})")):
             for spec in (joint, "classical"):
-                started = time.perf_counter()
                 summary = evaluate(load_policy(spec, raw_env(**env_config)), layouts, env_config).summary
                 met = _targets_met(summary, limits) if spec == joint else "-"
                 ratio = "-" if summary["distance_ratio"] is None else f"{summary['distance_ratio']:.3f}"
                 lines.append(
                     f"| {world} | {label} | {spec} | {summary['tcr']:.1%} | {summary['cpbaa']:.3%} | "
-                    f"{summary['cpbat']:.3%} | {ratio} | {met} | "
-                    f"{time.perf_counter() - started:.0f} |"
+                    f"{summary['cpbat']:.3%} | {ratio} | {met} |"
                 )
                 print(lines[-1], flush=True)
     revisions = sorted({manifest().get(TARGETS[world][1], {}).get("git_revision", "?") for world in args.worlds})
