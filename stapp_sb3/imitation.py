@@ -27,11 +27,12 @@ from stapp_sb3.planners.classical import ClassicalPlanner
 
 @dataclasses.dataclass
 class ImitationConfig:
-    """DAgger's settings; ``rounds = 0`` turns it off."""
+    """DAgger's settings; ``rounds = 0`` turns it off. ``stapp train``'s ``imitation_*`` options set the rounds,
+    episodes, gradient steps, batch size and counts, with these defaults; the teacher's margins are fixed here."""
 
     rounds: int = 0
-    episodes_per_round: int = 200
-    gradient_steps_per_round: int = 400
+    episodes_per_round: int = 100
+    gradient_steps_per_round: int = 1000
     batch_size: int = 256
     learning_rate: float = 1e-3
     assignment_weight: float = 0.1
