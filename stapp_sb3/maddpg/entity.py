@@ -7,8 +7,8 @@ teammates and obstacles, each a position relative to i. The actor decides in two
    goal t, from their distance and the obstacles' clearances from the segment between them, is turned into a soft
    one-to-one assignment by Sinkhorn normalisation (Mena et al. 2018, "Learning latent permutations with Gumbel-Sinkhorn
    networks"): rows and columns of exp(-c / tau) are normalised in turn, which tends to the assignment of least
-   total cost as tau falls. Row i is i's distribution alpha over goals; its log is ``assignment_logits``, which an
-   imitation loss can supervise (``stapp_sb3.imitation``).
+   total cost as tau falls. Row i is i's distribution alpha over goals; its log, the second output of ``decide``,
+   is what an imitation loss supervises (``stapp_sb3.imitation``).
 2. **Flight.** The goal g = sum_t alpha_t G_t; the obstacles and the teammates (with the goals their rows point at),
    in g's frame (x towards g), are pooled by permutation-invariant encoders (mean and max, as Deep Sets / PIC pool)
    into one vector, and an MLP maps it with i's velocity and |g| to a velocity in g's frame, turned back to the
@@ -187,10 +187,6 @@ class EntityActor(nn.Module):
     def rows(self, observations: th.Tensor, layout: EntityLayout | None = None) -> th.Tensor:
         """Actions for observation rows (rows, obs_dim) laid out as ``layout`` (None: the actor's own)."""
         return self.decide(observations, layout)[0]
-
-    def assignment_logits(self, observations: th.Tensor, layout: EntityLayout | None = None) -> th.Tensor:
-        """log alpha: each row's log-probability over its goals, (rows, n_goals)."""
-        return self.decide(observations, layout)[1]
 
     def decide(self, observations: th.Tensor, layout: EntityLayout | None = None) -> tuple[th.Tensor, th.Tensor]:
         """(actions (rows, action_dim), log alpha (rows, n_goals)) for observation rows (rows, obs_dim)."""
