@@ -320,10 +320,6 @@ class EntityPolicy(MADDPGPolicy):
         )
         return data
 
-    @property
-    def any_number_of_agents(self) -> bool:
-        return False  # the layout fixes the counts of one model; ``EntityActor.rows`` takes others
-
 
 def mutapp_layout(obs_dim: int, n_agents: int, n_targets: int | None = None) -> EntityLayout:
     """MUTAPP's layout (``stapp_sb3.envs.layout.ObservationLayout``) for ``n_agents`` UAVs (``n_targets``: None = as
