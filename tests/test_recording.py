@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -218,92 +219,79 @@ def test_target_colour_shows_the_covering_uav(tmp_path: Path, env: raw_env, reco
     assert colours["target_1"].r == colours["target_1"].g == colours["target_1"].b  # uncovered: grey
 
 
-def _sdk_scene_update(style, index: int, record, step: int):
-    """Frame ``step`` built as one foxglove-sdk SceneUpdate of SDK objects, the plain way the writer's bytes mirror."""
-    m = style.m
-    metadata = [m.KeyValuePair(key="episode", value=str(index))]
-    entities = []
-    for i, (x, y) in enumerate(record.agents[step].tolist()):
-        path = [m.Point3(x=px, y=py, z=0.0) for px, py in record.agents[: step + 1, i].tolist()]
-        entities.append(
-            m.SceneEntity(
-                frame_id="world",
-                id=f"uav_{i}",
-                metadata=metadata,
-                spheres=[m.SpherePrimitive(pose=style.pose(x, y), size=style.uav_size, color=style.uav_colour(i))],
-                texts=[
-                    m.TextPrimitive(
-                        pose=style.pose(x, y, style.label_height),
-                        billboard=True,
-                        font_size=12.0,
-                        scale_invariant=True,
-                        color=style.label,
-                        text=f"uav_{i}",
-                    )
-                ],
-                lines=[
-                    m.LinePrimitive(
-                        type=m.LinePrimitiveLineType.LineStrip,
-                        pose=style.origin,
-                        thickness=2.0,
-                        scale_invariant=True,
-                        points=path,
-                        color=style.uav_colour(i),
-                    )
-                ],
-            )
-        )
-    coverers = record.covered_by[step - 1].tolist() if step > 0 else [-1] * record.targets.shape[1]
-    for j, (x, y) in enumerate(record.targets[step].tolist()):
-        entities.append(
-            m.SceneEntity(
-                frame_id="world",
-                id=f"target_{j}",
-                metadata=metadata,
-                cylinders=[
-                    m.CylinderPrimitive(
-                        pose=style.pose(x, y),
-                        size=style.target_size,
-                        bottom_scale=1.0,
-                        top_scale=1.0,
-                        color=style.target_colour(coverers[j]),
-                    ),
-                ],
-            )
-        )
-    for k, (x, y) in enumerate(record.threats.tolist()):
-        discs = [
-            m.CylinderPrimitive(pose=style.pose(x, y), size=size, bottom_scale=1.0, top_scale=1.0, color=colour)
-            for size, colour in ((style.threat_size, style.threat), (style.critical_size, style.critical))
-        ]
-        entities.append(m.SceneEntity(frame_id="world", id=f"threat_{k}", metadata=metadata, cylinders=discs))
-    deletions = [m.SceneEntityDeletion(type=m.SceneEntityDeletionType.All)] if step == 0 else []
-    return m.SceneUpdate(deletions=deletions, entities=entities)
+def _plain_scene_type() -> type:
+    """benchmarks/mcap_write.py's PlainScene: every frame a whole SceneUpdate of foxglove-sdk messages, encoded by the
+    SDK (the reference the writer's hand-framed bytes are held to, and the benchmark's peer)."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "mcap_write.py"
+    spec = importlib.util.spec_from_file_location("mcap_write", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.PlainScene
 
 
-def test_scene_bytes_are_the_sdk_encoding(env: raw_env, records: list) -> None:
-    """The writer assembles each frame from encoded parts: the bytes must be the SDK's SceneUpdate.encode(),
-    here with zero coordinates (which take no bytes) and paths long enough for 3-byte lengths."""
+def _synthetic_episode(record, steps: int, n_uavs: int, n_targets: int, n_threats: int, seed: int, moving: bool):
+    """``record`` with random positions and coverage (every UAV, and none, covering some target) over ``steps``."""
+    generator = np.random.default_rng(seed)
+    agents = generator.uniform(-1.0, 1.0, (steps + 1, n_uavs, 2))
+    if moving:
+        targets = generator.uniform(-1.0, 1.0, (steps + 1, n_targets, 2))
+    else:
+        targets = np.repeat(generator.uniform(-1.0, 1.0, (1, n_targets, 2)), steps + 1, axis=0)
+    covered_by = generator.integers(-1, n_uavs, (steps, n_targets))
+    threats = generator.uniform(-1.0, 1.0, (n_threats, 2))
+    rewards = np.zeros((steps, n_uavs))  # steps counts the rewards
+    return dataclasses.replace(
+        record, agents=agents, targets=targets, threats=threats, covered_by=covered_by, rewards=rewards
+    )
+
+
+def _scene_shapes(records: list) -> dict:
+    """Episodes whose frames take every shape a SceneUpdate has, with the env config each is written under."""
+    n3 = raw_env(n_uavs=3, n_threats=2, max_steps=MAX_STEPS, action_noise=0.01).config
+    # N = 3, long enough for every UAV's path to pass 16 KiB (3-byte lengths); zero coordinates take no bytes.
+    long = _synthetic_episode(records[0], 1200, 3, 3, 2, seed=3, moving=False)
+    long.agents[1, 0] = [0.0, 0.0]
+    long.agents[2, 1, 0] = -0.0
+    long.agents[3, 2, 1] = 0.0
+    long.targets[5:, 1] = [0.0, 0.25]  # a static target that moves once
+    long.targets[:, 2] = [0.0, 0.0]
+    long.threats[1] = [0.0, -0.5]
+    # N = 10 as the env flies it (public-n10d4, random policy), coverage drawn so that all ten colours show.
+    n10_env = raw_env(n_uavs=10, n_threats=4, max_steps=40)
+    layout = load_scenarios("public-n10d4").layouts[0]
+    flown = run_episode(n10_env, RandomPolicy(seed=1), layout, seed=1)
+    n10 = dataclasses.replace(flown, covered_by=np.random.default_rng(4).integers(-1, 10, flown.covered_by.shape))
+    # N = 12: two-digit labels, the palette's colours wrapping round, moving targets; sigma 0 (no critical ring).
+    n12_env = raw_env(n_uavs=12, n_threats=3, sigma=0.0, target_speed=0.05).config
+    n12 = _synthetic_episode(records[0], 30, 12, 12, 3, seed=5, moving=True)
+    # No threats, one target, a one-step episode.
+    bare = _synthetic_episode(records[0], 1, 2, 1, 0, seed=6, moving=False)
+    bare_env = raw_env(n_uavs=2, n_targets=1, n_threats=0).config
+    return {
+        "n3-long-paths": (n3, 4, long),
+        "n10-flown": (n10_env.config, 0, n10),
+        "n12-sigma0-moving-targets": (n12_env, 12, n12),
+        "no-threats-one-step": (bare_env, 1234, bare),
+    }
+
+
+def test_scene_bytes_are_the_sdk_encoding(records: list) -> None:
+    """The writer frames each SceneUpdate by hand from encoded parts: every frame's bytes must be the SDK's
+    ``SceneUpdate(...).encode()`` of the whole message, for every shape of frame: the first one (deleting the previous
+    episode's entities) and the rest, paths from one point to 3-byte lengths, zero coordinates, covered and uncovered
+    targets in every colour, static and moving targets, threats with and without the critical ring, and none."""
     from stapp_sb3.recording import writer
 
-    steps = 1200
-    generator = np.random.default_rng(3)
-    agents = generator.uniform(-1.0, 1.0, (steps + 1, 3, 2))
-    agents[1, 0] = [0.0, 0.0]
-    agents[2, 1, 0] = -0.0
-    agents[3, 2, 1] = 0.0
-    targets = np.repeat(generator.uniform(-1.0, 1.0, (1, 3, 2)), steps + 1, axis=0)
-    targets[5:, 1] = [0.0, 0.25]
-    covered_by = generator.integers(-1, 3, (steps, 3))
-    record = dataclasses.replace(
-        records[0], agents=agents, targets=targets, covered_by=covered_by, rewards=np.zeros((steps, 3))
-    )
-    style = writer._Style(env.config)
-    scene = writer._EpisodeScene(style, 4, record)
-    frames = [scene.update(step) for step in range(steps + 1)]
-    for step in (0, 1, 2, 3, 4, 5, 6, 400, steps):
-        assert frames[step] == _sdk_scene_update(style, 4, record, step).encode(), f"frame {step}"
-    assert len(frames[steps]) > 3 * 2**14  # each UAV's path over 16 KiB: 3-byte lengths
+    plain_scene = _plain_scene_type()
+    sizes = {}
+    for name, (env_config, index, record) in _scene_shapes(records).items():
+        style = writer._Style(env_config)
+        hand, plain = writer._EpisodeScene(style, index, record), plain_scene(style, index, record)
+        for step in range(record.steps + 1):
+            frame = hand.update(step)
+            assert frame == plain.update(step), f"{name}, frame {step}"
+        sizes[name] = len(frame)
+    assert sizes["n3-long-paths"] > 3 * 2**14  # each UAV's path over 16 KiB: 3-byte lengths
 
 
 def _pymcap_cli() -> str:

@@ -75,7 +75,11 @@ def _check_metadata(metadata: dict[str, Any]) -> dict[str, Any]:
 # The scene's bytes are assembled from foxglove-sdk's own encode() of message parts, framed as protobuf
 # length-delimited fields (tag byte: field number << 3 | 2). They are the bytes SceneUpdate.encode() gives for the
 # whole message, since prost writes fields in field-number order and a repeated message field is its elements
-# framed one after the other; parts that do not change between frames are encoded once.
+# framed one after the other; parts that do not change between frames are encoded once, and each UAV's path is
+# kept as framed points that grow by one a frame instead of a list of Point3 that the SDK converts and encodes
+# whole every frame. The plain way, a whole SceneUpdate of SDK messages encoded every frame, is PlainScene in
+# benchmarks/mcap_write.py: tests/test_recording.py holds every shape of frame to its bytes, and the benchmark
+# times the two; the framing stays only while it writes at least 1.3x faster (docs/benchmarks.md).
 _UPDATE_DELETIONS, _UPDATE_ENTITIES = b"\x0a", b"\x12"  # SceneUpdate fields 1 and 2
 _ENTITY_SPHERES, _ENTITY_LINES, _ENTITY_TEXTS = b"\x4a", b"\x5a", b"\x6a"  # SceneEntity fields 9, 11 and 13
 _POSE = b"\x0a"  # field 1: SpherePrimitive.pose, TextPrimitive.pose and Pose.position
@@ -360,8 +364,8 @@ class _Channels:
     def __init__(self) -> None:
         foxglove = _foxglove()
         self.context = foxglove.Context()
-        # SceneUpdates go out as the bytes _EpisodeScene assembles, on a channel with SceneUpdate's schema: the same
-        # bytes and schema as SceneUpdateChannel, at half its logging cost (measured in benchmarks/mcap_write.py).
+        # SceneUpdates go out as the bytes _EpisodeScene assembles, on a channel with SceneUpdate's schema: what
+        # SceneUpdateChannel would write for the whole message, without building it.
         scene_update = foxglove.messages.SceneUpdate
         self.scene = foxglove.Channel(
             topics.SCENE_TOPIC, schema=scene_update.get_schema(), message_encoding="protobuf", context=self.context
