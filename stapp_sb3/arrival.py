@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 
-from stapp_sb3.envs.action_rows import ActionRowsWrapper
 from stapp_sb3.envs.encoding import AssignmentEncoding
 
 
@@ -66,19 +65,3 @@ class ArrivalHold:
         )
         length = np.hypot(actions[:, 0], actions[:, 1])
         return actions * np.minimum(1.0, room / np.maximum(length, 1e-12))[:, None].astype(np.float32)
-
-
-class HeldActions(ActionRowsWrapper):
-    """A parallel env that caps every action dict by ``ArrivalHold.cap`` before the wrapped env steps, from the
-    assignment-encoded observations it last returned, so that a policy trains with the hold it flies with
-    (``stapp train --hold-in-training``). Wrap an ``EncodedObservations`` env of the assignment encoding (above the
-    safety filter, if any: the filter then filters the held command, as when the model flies)."""
-
-    def __init__(self, env: Any, radius: float) -> None:
-        super().__init__(env)
-        if getattr(getattr(env, "encoding", None), "name", None) != AssignmentEncoding.name:
-            raise ValueError("arrival_radius: the arrival hold in training needs the assignment observation encoding")
-        self.hold = ArrivalHold.for_env(radius, env.unwrapped)
-
-    def change(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
-        return self.hold.cap(actions, observations)

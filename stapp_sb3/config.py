@@ -87,9 +87,22 @@ def check_value(name: str, annotation: Any, value: Any, choices: tuple[Any, ...]
 
 
 def config_from_dict(cls: type[ConfigT], values: dict[str, Any], source: str = "config") -> ConfigT:
-    """Build ``cls`` from a mapping; unknown keys and wrong types are errors naming ``source`` and the key."""
+    """Build ``cls`` from a mapping; unknown keys and wrong types are errors naming ``source`` and the key.
+
+    Keys that ``cls.retired_keys()`` names (options of earlier versions, with the one value each may still carry)
+    are dropped at that value, so a config written by an earlier version loads; at any other value they are errors
+    that say what was found, since the run would differ from the one recorded."""
     if not isinstance(values, dict):
         raise ValueError(f"{source}: expected a mapping of option names to values")
+    retired: dict[str, tuple[Any, str]] = getattr(cls, "retired_keys", dict)()
+    for key in sorted(set(values) & set(retired)):
+        inert, finding = retired[key]
+        if values[key] != inert:
+            raise ValueError(
+                f"{source}: {key!r} was retired ({finding}); only {inert!r}, what runs now always do, is accepted,"
+                f" got {values[key]!r}"
+            )
+    values = {key: value for key, value in values.items() if key not in retired}
     fields = {field.name: field for field in dataclasses.fields(cls)}  # type: ignore[arg-type]
     hints = _field_types(cls)
     unknown = sorted(set(values) - set(fields))

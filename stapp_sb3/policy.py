@@ -136,13 +136,15 @@ def flight_of(policy: Any) -> dict[str, Any]:
 
 def recorded_env_config(spec: str) -> dict[str, Any]:
     """The env a model was trained on, as its zip (``env_config``) or, for a shipped name, its manifest records it;
-    read from the zip's JSON, nothing unpickled. Empty for planners, the random policy and zips without a record."""
+    read from the zip's JSON, nothing unpickled; an earlier version's retired env arguments dropped at their inert
+    values (``current_arguments``). Empty for planners, the random policy and zips without a record."""
+    from stapp_sb3.envs.mutapp import current_arguments
     from stapp_sb3.pretrained import manifest
 
     name = spec.removesuffix(SHIELD_SUFFIX)
     name = ALIASES.get(name, name)  # load_policy warns of an old name
     if name in manifest():
-        return dict(manifest()[name].get("env", {}))
+        return current_arguments(manifest()[name].get("env", {}), f"{name}'s manifest entry")
     path = Path(name.partition(":")[2] if name.partition(":")[0] in ALGORITHM_BY_PREFIX else name)
     if not path.is_file():
         return {}
@@ -152,7 +154,7 @@ def recorded_env_config(spec: str) -> dict[str, Any]:
     except (zipfile.BadZipFile, KeyError, OSError, ValueError):
         return {}  # load_policy names what is wrong with the file
     recorded = data.get("env_config") if isinstance(data, dict) else None
-    return dict(recorded) if isinstance(recorded, dict) else {}
+    return current_arguments(recorded, f"{path}: env_config") if isinstance(recorded, dict) else {}
 
 
 def _import(qualified: str) -> Any:

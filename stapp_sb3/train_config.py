@@ -22,9 +22,13 @@ ENV_FIELDS = (
     "max_speed",
     "dt",
     "action_noise",
-    "reward_mode",
-    "uav_penalty_weight",
 )
+# Options of earlier versions, with the one value each may still carry (what every run now does) and what they
+# found; a config holding one at that value (a paper run's, a study's best) still loads (config_from_dict).
+RETIRED_OPTIONS = {
+    "hold_in_training": (False, "training with the arrival hold in the loop cost TCR"),
+    "actor_agent_index": (None, "the algorithm's own: off for matd3, on for maddpg; policy_kwargs in Python"),
+}
 
 
 @dataclass
@@ -44,8 +48,6 @@ class TrainConfig:
     max_speed: float = option(1.0, "UAV speed limit")
     dt: float = option(0.1, "time step")
     action_noise: float = option(0.0, "std of the Gaussian noise on UAV moves (a training option of the env)")
-    reward_mode: str = option("mixed", "per-UAV penalties (mixed) or their sum for all (global)", ("mixed", "global"))
-    uav_penalty_weight: float = option(1.0, "weight of the UAV-UAV critical-area penalty r2 (1: the paper's)")
     observation_encoding: str = option(
         "assignment", "what the networks read: the assignment encoding or the env's own observations (spec)"
     )
@@ -54,7 +56,6 @@ class TrainConfig:
         0.07,
         "when the model flies (evaluation, stapp evaluate), each UAV stops this far from its target's centre (0: off)",
     )
-    hold_in_training: bool = option(False, "train with the arrival hold in the loop, as the model flies")
     # Vectorization
     n_envs: int = option(8, "copies of the env in the VecEnv")
     num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
@@ -86,20 +87,15 @@ class TrainConfig:
     )
     policy_gradient: str | None = option(
         None,
-        "what the actors ascend: their own critic with the other UAVs' actions replayed (eq. 4) or from their current"
-        " actors, or the sum of all critics at the current joint action (joint, FACMAC's) (maddpg/matd3; None: the"
-        " algorithm's own, joint for matd3 and replayed for maddpg)",
+        "what the actors ascend: their own critic with the other UAVs' actions replayed (eq. 4), or the sum of all"
+        " critics at the current joint action (joint, FACMAC's) (maddpg/matd3; None: the algorithm's own, joint for"
+        " matd3 and replayed for maddpg)",
     )
     net_arch: list[int] = option(
         [128, 128], "hidden layer sizes of the actors, and of the critics unless critic_net_arch is set"
     )
     critic_net_arch: list[int] | None = option(None, "hidden layer sizes of the critics (None: net_arch)")
     share_actor: bool = option(True, "one actor for all UAVs, else one per UAV (maddpg/matd3)")
-    actor_agent_index: bool | None = option(
-        None,
-        "the shared actor reads the UAV's index beside its observation (off: as TD3's actor, flies any number of"
-        " UAVs); None: the algorithm's own, off for matd3 and on for maddpg (maddpg/matd3)",
-    )
     share_critic: bool = option(
         True, "one critic trunk for all UAVs with a Q head per UAV, else one per UAV (maddpg/matd3)"
     )
@@ -142,6 +138,13 @@ class TrainConfig:
     log_dir: str = option("logs", "folder of run folders")
     progress_bar: bool = option(True, "SB3's progress bar")
     verbose: int = option(1, "SB3 verbosity")
+
+    @classmethod
+    def retired_keys(cls) -> dict[str, tuple[Any, str]]:
+        """Retired options and env arguments, each with its inert value and finding (``config_from_dict``)."""
+        from stapp_sb3.envs.mutapp import RETIRED_ARGUMENTS
+
+        return {**RETIRED_ARGUMENTS, **RETIRED_OPTIONS}
 
     def validate(self) -> None:
         positive = (
@@ -201,10 +204,6 @@ class TrainConfig:
             raise ValueError(f"max_grad_norm: a finite number > 0 for maddpg/matd3, got {self.max_grad_norm}")
         if self.uav_penalty_head and self.algo in ("td3", "ddpg"):
             raise ValueError(f"uav_penalty_head: {self.algo}'s critic is SB3's, with one head")
-        if self.actor_agent_index is not None and (self.algo in ("td3", "ddpg") or not self.share_actor):
-            raise ValueError(
-                "actor_agent_index: only the shared actor of maddpg/matd3 reads an index (td3/ddpg's never does)"
-            )
         if self.policy_gradient not in (None, "replayed") and self.algo in ("td3", "ddpg"):
             raise ValueError(f"policy_gradient: {self.algo} has no centralized critics; only 'replayed' applies")
         for name in ("exploration_noise", "target_policy_noise", "target_noise_clip"):
@@ -219,8 +218,6 @@ class TrainConfig:
                 "arrival_radius: the arrival hold reads each UAV's target from the assignment encoding; with "
                 f"observation_encoding {self.observation_encoding!r} set arrival_radius 0"
             )
-        if self.hold_in_training and not self.arrival_radius:
-            raise ValueError("hold_in_training: there is no hold to train with at arrival_radius 0")
         if self.time_limit is not None and self.time_limit <= 0:
             raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
         from stapp_sb3.arrival import ArrivalHold

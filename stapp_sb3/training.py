@@ -129,8 +129,6 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
     )
     if config.policy_gradient is not None:  # None: the algorithm's own default (a resumed run keeps its own)
         multi_agent.update(policy_gradient=config.policy_gradient)
-    if config.actor_agent_index is not None:  # None: the algorithm's own
-        multi_agent.update(policy_kwargs={**common["policy_kwargs"], "actor_agent_index": config.actor_agent_index})
     return {
         "td3": {**common, **smoothing},
         "ddpg": common,
@@ -663,7 +661,6 @@ def train(
             config.seed,
             observation_encoding=config.observation_encoding,
             shield=config.shield,
-            arrival_radius=config.arrival_radius if config.hold_in_training else 0.0,
             **config.env_kwargs,
         )
     model = resume_model(config, run_dir, env) if resume else start_model(config, run_dir, env)

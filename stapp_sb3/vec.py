@@ -41,7 +41,6 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 from supersuit.vector import MarkovVectorEnv
 
-from stapp_sb3.arrival import HeldActions
 from stapp_sb3.envs.encoding import EncodedObservations, make_encoding
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.safety import ShieldedActions
@@ -186,7 +185,6 @@ def make_vec_env(
     env_fn: Callable[[], ParallelEnv] | None = None,
     observation_encoding: str = "spec",
     shield: bool = False,
-    arrival_radius: float = 0.0,
     **env_kwargs: Any,
 ) -> VecEnv:
     """SB3 ``VecEnv`` of ``n_envs`` copies of a PettingZoo ``ParallelEnv``, ``n_envs * n_agents`` rows (row
@@ -201,8 +199,6 @@ def make_vec_env(
         (``stapp_sb3.envs.encoding``)
     :param shield: MUTAPP only: pass the actions through the safety filter before each step
         (``stapp_sb3.safety.ShieldedActions``)
-    :param arrival_radius: MUTAPP only: cap the actions by the arrival hold at this radius before each step, and
-        before the filter (``stapp_sb3.arrival.HeldActions``; assignment encoding only; 0: no hold)
     :param env_kwargs: MUTAPP only: keywords of ``mutapp_v0.parallel_env`` (validated there)
     """
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -210,10 +206,10 @@ def make_vec_env(
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 0:
         raise ValueError(f"num_cpus: expected an integer >= 0, got {num_cpus!r}")
     if env_fn is None:
-        par_env = _mutapp_env(observation_encoding, shield, arrival_radius, env_kwargs)
+        par_env = _mutapp_env(observation_encoding, shield, env_kwargs)
     else:
         mutapp_only = {"observation_encoding": observation_encoding != "spec", "shield": shield}
-        mutapp_only.update(arrival_radius=bool(arrival_radius), **dict.fromkeys(env_kwargs, True))
+        mutapp_only.update(dict.fromkeys(env_kwargs, True))
         if any(mutapp_only.values()):
             names = ", ".join(name for name, given in mutapp_only.items() if given)
             raise ValueError(
@@ -230,14 +226,12 @@ def make_vec_env(
     return VecMonitor(vec_env)
 
 
-def _mutapp_env(observation_encoding: str, shield: bool, arrival_radius: float, env_kwargs: dict) -> ParallelEnv:
+def _mutapp_env(observation_encoding: str, shield: bool, env_kwargs: dict) -> ParallelEnv:
     env = raw_env(**env_kwargs)
     encoding = make_encoding(observation_encoding, env)
     par_env = ShieldedActions(env) if shield else env
     if encoding is not None:
         par_env = EncodedObservations(par_env, encoding)
-    if arrival_radius:
-        par_env = HeldActions(par_env, arrival_radius)
     return par_env
 
 

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test
 
 from stapp_sb3 import mutapp_v0
-from stapp_sb3.arrival import ArrivalHold, HeldActions
-from stapp_sb3.envs.encoding import AssignmentEncoding, EncodedObservations
+from stapp_sb3.arrival import ArrivalHold
+from stapp_sb3.envs.encoding import AssignmentEncoding
 from stapp_sb3.policy import ModelPolicy, load_policy
 from stapp_sb3.rollout import run_episode
-from stapp_sb3.vec import make_vec_env
 
 
 class FullSpeedAtTarget:
@@ -25,11 +23,6 @@ class FullSpeedAtTarget:
     def predict(self, observations: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
         towards = observations[:, AssignmentEncoding.TARGET_COLUMNS]
         return (towards / np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-9)).astype(np.float32), None
-
-
-def held_env_n3d2() -> HeldActions:
-    env = mutapp_v0.parallel_env()
-    return HeldActions(EncodedObservations(env, AssignmentEncoding.for_env(env)), 0.07)
 
 
 def test_cap_stops_each_uav_at_the_radius_and_leaves_far_ones_alone():
@@ -71,40 +64,3 @@ def test_arrival_radius_of_shipped_policies_and_its_override():
     assert load_policy("matd3-assign-n3d2", env, arrival_radius=0.05).policy.arrival.radius == pytest.approx(0.05)
     with pytest.raises(ValueError, match="--arrival-radius: applies to trained models only"):
         load_policy("classical", env, arrival_radius=0.05)
-
-
-def test_held_env_executes_what_the_held_policy_would():
-    env = mutapp_v0.parallel_env(n_uavs=5, n_threats=4)
-    expected = run_episode(env, ModelPolicy.for_env(FullSpeedAtTarget(0.07), "held", env), seed=3)
-    held_env = HeldActions(EncodedObservations(env, AssignmentEncoding.for_env(env)), 0.07)
-    parallel_api_test(held_env_n3d2(), num_cycles=60)
-    observations, _ = held_env.reset(seed=3)
-    positions = [held_env.unwrapped.uav_positions.copy()]
-    model = FullSpeedAtTarget()  # uncapped: the env's hold does the capping
-    while held_env.agents:
-        actions, _ = model.predict(np.stack([observations[agent] for agent in held_env.agents]))
-        observations, *_ = held_env.step(dict(zip(held_env.agents, actions)))
-        positions.append(held_env.unwrapped.uav_positions.copy())
-    np.testing.assert_allclose(np.stack(positions), expected.agents, atol=1e-6)
-    free = run_episode(env, ModelPolicy.for_env(FullSpeedAtTarget(), "free", env), seed=3)
-    assert not np.allclose(free.agents[: len(expected.agents)], expected.agents[: len(free.agents)])
-
-
-def test_held_env_refuses_spec_observations_and_keeps_the_env_errors():
-    with pytest.raises(ValueError, match="assignment observation encoding"):
-        HeldActions(mutapp_v0.parallel_env(), 0.07)
-    env = held_env_n3d2()
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match="uav_0"):
-        env.step({"uav_0": np.array([np.nan, 0.0]), "uav_1": np.zeros(2), "uav_2": np.zeros(2)})
-
-
-def test_vec_env_trains_behind_the_hold():
-    held, free = (make_vec_env(2, seed=4, observation_encoding="assignment", arrival_radius=r) for r in (0.07, 0.0))
-    held_obs, free_obs, model = held.reset(), free.reset(), FullSpeedAtTarget()
-    for _ in range(8):  # at full speed the first UAVs reach their targets; the free ones fly on through them
-        held_obs, *_ = held.step(model.predict(held_obs)[0])
-        free_obs, *_ = free.step(model.predict(free_obs)[0])
-    assert not np.allclose(held_obs, free_obs)
-    with pytest.raises(ValueError, match="assignment observation encoding"):
-        make_vec_env(2, arrival_radius=0.07)

@@ -149,12 +149,6 @@ def test_step_rules_reject_a_negative_sigma():
         StepRules(3, 3, 2, sigma=-0.1)
 
 
-@pytest.mark.parametrize("weight", [-1.0, float("inf"), float("nan")])
-def test_step_rules_reject_a_uav_penalty_weight_not_finite_and_non_negative(weight):
-    with pytest.raises(ValueError, match="uav_penalty_weight"):
-        StepRules(3, 3, 2, sigma=0.1, uav_penalty_weight=weight)
-
-
 def test_coverage_names_the_nearest_coverer_and_the_lowest_index_on_a_tie():
     # Target 0: UAV 1 (0.05) is nearer than UAV 0 (0.08). Target 1: UAVs 2 and 3 both at 0.0625. Target 2: nobody.
     uavs = [[0.08, 0.0], [-0.05, 0.0], [0.5, 0.5625], [0.5, 0.4375]]

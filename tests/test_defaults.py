@@ -30,14 +30,13 @@ RUN_SETTINGS = (
     "num_cpus",
     "observation_encoding",
     "shield",
-    "hold_in_training",
     "arrival_radius",
     "torch_threads",
     "progress_bar",
     *ENV_FIELDS,
 )
 TD3_DDPG = ("td3", "ddpg")
-LEFT_TO_THE_CLASS = ("policy_gradient", "actor_agent_index")  # TrainConfig's None: stapp train passes nothing
+LEFT_TO_THE_CLASS = ("policy_gradient",)  # TrainConfig's None: stapp train passes nothing
 
 
 def every(python: Any, stapp: Any) -> dict[str, tuple[Any, Any]]:
@@ -90,8 +89,6 @@ def python_default(algo: str, setting: str) -> Any:
         return inspect.signature(raw_env).parameters[setting].default
     if setting == "seed":
         return vec["seed"].default, algorithm["seed"].default
-    if setting == "hold_in_training":
-        return bool(vec["arrival_radius"].default)
     if setting == "arrival_radius":  # the hold a model flies with: load_policy reads model.arrival_radius, 0 if none
         return getattr(CLASSES[algo], "arrival_radius", 0.0)
     if setting == "torch_threads":  # 0 (TrainConfig's "torch's default"): neither takes or sets it
@@ -131,7 +128,7 @@ def test_the_settings_not_in_the_table_agree(algo):
     config = TrainConfig(algo=algo)
     keywords = algorithm_keywords(config)
     for setting in LEFT_TO_THE_CLASS:
-        assert getattr(config, setting) is None and setting not in {*keywords, *keywords["policy_kwargs"]}
+        assert getattr(config, setting) is None and setting not in keywords
     for setting in settings_of(algo):
         if algo not in DIFFERENCES.get(setting, {}):
             assert python_default(algo, setting) == stapp_default(algo, setting), setting

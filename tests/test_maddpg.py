@@ -189,7 +189,7 @@ def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_ac
     env = small_env()
     observations, stored = th.randn(5, 3, env.observation_space.shape[0]), th.rand(5, 3, 2)
     reached = {}
-    for policy_gradient in ("replayed", "current", "joint"):
+    for policy_gradient in ("replayed", "joint"):
         model = algorithm(
             "MlpPolicy",
             env,
@@ -202,8 +202,8 @@ def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_ac
         # The actors' output as a leaf, to see which of it Q_i reaches
         model.actor = lambda _, leaf=policy_actions: leaf
         objective = model.policy_objective(observations, stored)  # (batch, n_agents)
-        # "current" and "joint" are every critic at the current joint action whatever was replayed; "replayed" is
-        # too where the replayed actions are the actors' own (eq. 4 swaps in a_i only)
+        # "joint" is every critic at the current joint action whatever was replayed; "replayed" is too
+        # where the replayed actions are the actors' own (eq. 4 swaps in a_i only)
         replayed = policy_actions.detach() if policy_gradient == "replayed" else stored
         th.testing.assert_close(
             model.policy_objective(observations, replayed), model.critic(observations, policy_actions)[0]
@@ -212,7 +212,7 @@ def test_policy_gradients_differ_in_where_they_evaluate_and_what_reaches_each_ac
             assert not th.allclose(objective, model.critic(observations, policy_actions)[0])
         # Which actions does Q_0 reach? Only a_0, but every UAV's with "joint"
         reached[policy_gradient] = (gradient_norm(objective[:, 0], policy_actions) > 0).tolist()
-    assert reached == {"replayed": [True, False, False], "current": [True, False, False], "joint": [True] * 3}
+    assert reached == {"replayed": [True, False, False], "joint": [True] * 3}
 
 
 def test_policy_gradient_defaults_train_and_a_saved_choice_loads(tmp_path):
@@ -223,7 +223,7 @@ def test_policy_gradient_defaults_train_and_a_saved_choice_loads(tmp_path):
     # A choice other than the class's default survives save/load (load builds the model with the defaults first)
     MATD3("MlpPolicy", env, policy_gradient="replayed", **SMALL).save(tmp_path / "model.zip")
     assert MATD3.load(tmp_path / "model.zip").policy_gradient == "replayed"
-    with pytest.raises(ValueError, match=r"policy_gradient: expected one of \('replayed', 'current', 'joint'\)"):
+    with pytest.raises(ValueError, match=r"policy_gradient: expected one of \('replayed', 'joint'\)"):
         MADDPG("MlpPolicy", env, policy_gradient="team")
 
 

@@ -12,6 +12,7 @@ from conftest import make_scenario
 from pettingzoo.test import api_test, parallel_api_test
 
 from stapp_sb3.envs import mutapp_v0, raw_env
+from stapp_sb3.envs.mutapp import current_arguments
 
 # Every constructor keyword with a non-default value, so a pickle round trip that drops one is caught.
 NON_DEFAULT_KWARGS = {
@@ -24,12 +25,10 @@ NON_DEFAULT_KWARGS = {
     "max_speed": 1.5,
     "dt": 0.05,
     "action_noise": 0.01,
-    "reward_mode": "global",
     "render_mode": "rgb_array",
     "uav_radius": 0.04,
     "target_radius": 0.12,
     "threat_radius": 0.1,
-    "uav_penalty_weight": 5.0,
 }
 STILL = np.zeros(2, dtype=np.float32)
 
@@ -60,7 +59,7 @@ def _rollout(env, seed, n_episodes, action_seed=0):
     "kwargs",
     [
         {},
-        {"n_uavs": 5, "n_targets": 3, "n_threats": 0, "reward_mode": "global"},
+        {"n_uavs": 5, "n_targets": 3, "n_threats": 0},
         {"n_uavs": 2, "n_threats": 4, "target_speed": 0.2, "action_noise": 0.02, "max_steps": 5, "sigma": 0.0},
     ],
 )
@@ -125,9 +124,8 @@ def test_pickle_keeps_every_constructor_argument():
     assert copy.config == NON_DEFAULT_KWARGS
     assert (copy.n_uavs, copy.n_targets, copy.n_threats, copy.max_steps) == (4, 2, 3, 7)
     assert (copy.sigma, copy.target_speed, copy.max_speed, copy.dt, copy.action_noise) == (0.2, 0.3, 1.5, 0.05, 0.01)
-    assert (copy.reward_mode, copy.render_mode) == ("global", "rgb_array")
+    assert copy.render_mode == "rgb_array"
     assert copy.sizes == {"agent": 0.04, "target": 0.12, "threat": 0.1}
-    assert copy.uav_penalty_weight == 5.0
     assert copy.observation_space("uav_0").shape == (4 + 4 + 6 + 6,)
     copy.reset(seed=0)
     copy.close()
@@ -183,26 +181,18 @@ def test_r2_r3_rewards_inside_and_outside_the_critical_ring(sigma, uav_gap, thre
     assert list(rewards.values()) == pytest.approx([-0.5 + r2, -0.5 + r2, -0.5 + r3])
 
 
-def test_global_reward_mode_shares_all_penalties():
-    env = raw_env(n_uavs=3, n_targets=1, n_threats=1, sigma=0.1, reward_mode="global")
-    uavs = [[-0.5, 0.0], [-0.35, 0.0], [0.5, -0.25]]
-    scenario = make_scenario(uavs, [[0.5, -0.75]], [[0.5, 0.0]])
-    _, rewards, *_ = _first_step(env, scenario)
-    # r1 = -0.5; r2 = -0.05 for UAVs 0 and 1; r3 = -0.05 for UAV 2.
-    assert list(rewards.values()) == pytest.approx([-0.65, -0.65, -0.65])
-
-
-@pytest.mark.parametrize("weight", [0.0, 1.0, 10.0])
-def test_uav_penalty_weight_scales_r2_only(weight):
-    """r2_i times the weight; r3, r1 and the collision counts as with the paper's weight 1."""
-    env = raw_env(n_uavs=3, n_targets=1, n_threats=1, sigma=0.1, uav_penalty_weight=weight)
-    # UAVs 0 and 1 0.08 apart (a real collision, 0.12 inside the ring); UAV 2 0.25 from the threat (0.05 inside)
-    uavs = [[-0.5, 0.0], [-0.42, 0.0], [0.5, -0.25]]
-    _, rewards, _, _, infos = _first_step(env, make_scenario(uavs, [[0.5, -0.75]], [[0.5, 0.0]]))
-    assert [infos[a]["r2"] for a in env.possible_agents] == pytest.approx([-0.12 * weight, -0.12 * weight, 0.0])
-    assert [infos[a]["r3"] for a in env.possible_agents] == pytest.approx([0.0, 0.0, -0.05])
-    assert list(rewards.values()) == pytest.approx([-0.5 - 0.12 * weight, -0.5 - 0.12 * weight, -0.55])
-    assert infos["uav_0"]["agent_agent_collisions"] == 1 and infos["uav_2"]["threat_collisions"] == 0
+def test_retired_arguments_load_at_their_inert_value_only():
+    """A recorded env config of an earlier version (reward_mode, uav_penalty_weight) flies the same env when it
+    holds the value the env now always has, and is refused, named, otherwise."""
+    recorded = {"n_uavs": 4, "sigma": 0.2, "reward_mode": "mixed", "uav_penalty_weight": 1.0}
+    assert current_arguments(recorded, "model.zip") == {"n_uavs": 4, "sigma": 0.2}
+    assert recorded["reward_mode"] == "mixed"  # the caller's mapping is left as it was
+    with pytest.raises(ValueError, match=r"model.zip: env argument 'reward_mode' was retired .* got 'global'"):
+        current_arguments({"reward_mode": "global"}, "model.zip")
+    with pytest.raises(ValueError, match=r"run/config.yaml: env argument 'uav_penalty_weight' .* got 10"):
+        current_arguments({"uav_penalty_weight": 10}, "run/config.yaml")
+    with pytest.raises(TypeError, match="reward_mode"):
+        raw_env(reward_mode="mixed")  # the constructor itself has no such argument
 
 
 def test_collision_counts_in_infos():
@@ -373,9 +363,6 @@ def test_n50_runs():
         ({"target_radius": -0.1}, "target_radius"),
         ({"threat_radius": float("-inf")}, "threat_radius"),
         ({"threat_radius": True}, "threat_radius"),
-        ({"reward_mode": "local"}, "reward_mode"),
-        ({"uav_penalty_weight": -1.0}, "uav_penalty_weight"),
-        ({"uav_penalty_weight": float("inf")}, "uav_penalty_weight"),
         ({"render_mode": "human"}, "render_mode"),
     ],
 )

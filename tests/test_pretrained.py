@@ -16,7 +16,7 @@ from stapp_sb3.envs import load_scenarios
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import shipped_scenario_sets
 from stapp_sb3.evaluation import evaluate, scenario_env_config
-from stapp_sb3.policy import load_policy, shipped_policies
+from stapp_sb3.policy import load_policy, recorded_env_config, shipped_policies
 from stapp_sb3.pretrained import ALIASES, PRETRAINED_DIR, manifest, verified_model_file
 from stapp_sb3.safe_load import file_sha256
 
@@ -50,7 +50,7 @@ def test_every_shipped_name_loads_its_verified_file(name):
     assert verified_model_file(name) == PRETRAINED_DIR / f"{name}.zip"
     behind_filter = manifest()[name]["safety_filter"] != "none"  # the hybrids; the joint policy flies alone
     expected = f"{name}+shield" if behind_filter else name
-    assert load_policy(name, raw_env(**manifest()[name]["env"])).name == expected
+    assert load_policy(name, raw_env(**recorded_env_config(name))).name == expected
 
 
 def test_old_names_are_aliases_of_current_ones():
@@ -66,7 +66,7 @@ def test_old_names_are_aliases_of_current_ones():
 @pytest.mark.parametrize("old", sorted(ALIASES))
 def test_an_old_name_loads_the_same_model_with_a_one_line_notice(old):
     new = ALIASES[old]
-    env = raw_env(**manifest()[new]["env"])
+    env = raw_env(**recorded_env_config(new))
     with pytest.warns(FutureWarning) as notices:
         old_policy = load_policy(old, env)
     (notice,) = notices

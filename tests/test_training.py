@@ -71,10 +71,9 @@ def test_tiny_run_writes_the_run_folder(tmp_path, algo):
     assert load_train_config(run_dir / "config.yaml") == tiny_config(tmp_path, algo=algo)
 
 
-@pytest.mark.parametrize(("algo", "actor_agent_index"), [("td3", None), ("matd3", None), ("matd3", True)])
+@pytest.mark.parametrize(("algo", "actor_agent_index"), [("td3", False), ("matd3", False), ("maddpg", True)])
 def test_a_model_trained_on_the_assignment_encoding_keeps_it(tmp_path, algo, actor_agent_index):
-    config = tiny_config(tmp_path, algo=algo, observation_encoding="assignment", n_uavs=4, n_threats=1)
-    result = train(replace(config, actor_agent_index=actor_agent_index))
+    result = train(tiny_config(tmp_path, algo=algo, observation_encoding="assignment", n_uavs=4, n_threats=1))
     env = mutapp_v0.raw_env(n_uavs=4, n_threats=1)
     policy = load_policy(f"{algo}:{result.run_dir / 'final_model.zip'}", env)
     assert isinstance(policy.encoding, AssignmentEncoding)
@@ -101,17 +100,21 @@ def test_a_model_trained_behind_the_shield_flies_behind_it(tmp_path):
     assert result.eval_history and all(entry["cpbat"] == 0 for entry in result.eval_history)
 
 
-def test_hold_in_training_puts_the_hold_into_the_training_env(tmp_path, monkeypatch):
-    radii = []
-
-    def recording_make_vec_env(*args, **kwargs):
-        radii.append(kwargs["arrival_radius"])
-        return make_vec_env(*args, **kwargs)
-
-    monkeypatch.setattr(training, "make_vec_env", recording_make_vec_env)
-    train(tiny_config(tmp_path / "held", hold_in_training=True, total_timesteps=200, eval_freq=0))
-    train(tiny_config(tmp_path / "free", total_timesteps=200, eval_freq=0))
-    assert radii == [0.07, 0.0]
+def test_a_config_of_an_earlier_version_loads_with_its_retired_keys_at_their_inert_values(tmp_path):
+    """A paper run's config.yaml written before the options were retired resumes as the same run; at another value
+    a retired key is refused, since the run would not be the one recorded."""
+    first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
+    path = first.run_dir / "config.yaml"
+    old, trained_with = yaml.safe_load(path.read_text()), load_train_config(path)
+    retired = {"reward_mode": "mixed", "uav_penalty_weight": 1.0, "hold_in_training": False, "actor_agent_index": None}
+    path.write_text(yaml.safe_dump({**old, **retired}))
+    assert load_train_config(path) == trained_with
+    resumed = train(resume_config(first.run_dir, {"total_timesteps": 600}), first.run_dir, resume=True)
+    assert resumed.model.num_timesteps >= 600
+    assert "hold_in_training" not in yaml.safe_load(path.read_text())  # rewritten at resume, without them
+    path.write_text(yaml.safe_dump({**old, "hold_in_training": True}))
+    with pytest.raises(ValueError, match=r"config.yaml: 'hold_in_training' was retired \(.*\); only False"):
+        resume_config(first.run_dir)
 
 
 def test_default_logging_writes_tensorboard_events(tmp_path, capsys):
@@ -187,8 +190,8 @@ def test_resume_applies_an_override_the_checkpoint_has_no_key_for(tmp_path):
     with zipfile.ZipFile(checkpoint, "w") as archive:
         for name, content in entries.items():
             archive.writestr(name, content)
-    config = load_train_config(first.run_dir / "config.yaml", {"total_timesteps": 600, "policy_gradient": "current"})
-    assert train(config, first.run_dir, resume=True).model.policy_gradient == "current"
+    config = load_train_config(first.run_dir / "config.yaml", {"total_timesteps": 600, "policy_gradient": "replayed"})
+    assert train(config, first.run_dir, resume=True).model.policy_gradient == "replayed"
 
 
 def test_resume_refuses_another_observation_encoding(tmp_path):
@@ -385,8 +388,8 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
             str(config_file),
             "--sigma",
             "0.3",
-            "--uav-penalty-weight",
-            "4",
+            "--max-steps",
+            "40",
             "--n-envs",
             "1",
             "--learning-starts",
@@ -409,7 +412,7 @@ def test_cli_flags_override_the_yaml(tmp_path, capsys):
     (run_dir,) = tmp_path.glob("mutapp_n3d2__ddpg__*")
     used = load_train_config(run_dir / "config.yaml")
     assert (used.algo, used.sigma, used.total_timesteps, used.net_arch) == ("ddpg", 0.3, 240, [8, 8])
-    assert mutapp_v0.raw_env(**used.env_kwargs).uav_penalty_weight == 4.0
+    assert mutapp_v0.raw_env(**used.env_kwargs).max_steps == 40
 
 
 @pytest.mark.parametrize("algo", ["td3", "matd3"])
@@ -436,14 +439,6 @@ def test_uav_penalty_head_reaches_the_multi_agent_algorithms():
         training.TrainConfig(algo=algo, uav_penalty_head=0).validate()  # 0 is what td3's critic has
 
 
-def test_actor_agent_index_reaches_the_multi_agent_policy_only():
-    config = training.TrainConfig(algo="maddpg", actor_agent_index=False)
-    assert training.algorithm_keywords(config)["policy_kwargs"] == {"net_arch": [128, 128], "actor_agent_index": False}
-    for default in (config, replace(config, algo="td3")):  # None: the algorithm's own
-        keywords = training.algorithm_keywords(replace(default, actor_agent_index=None))
-        assert keywords["policy_kwargs"] == {"net_arch": [128, 128]}
-
-
 @pytest.mark.parametrize(
     ("document", "message"),
     [
@@ -457,16 +452,15 @@ def test_actor_agent_index_reaches_the_multi_agent_policy_only():
         ({"critic_learning_rate": 0.001, "algo": "td3"}, "critic_learning_rate: td3 uses one learning rate"),
         ({"policy_gradient": "joint", "algo": "ddpg"}, "policy_gradient: ddpg has no centralized critics"),
         ({"policy_gradient": "team"}, "policy_gradient: expected one of"),
-        ({"actor_agent_index": False, "algo": "td3"}, "actor_agent_index: only the shared actor of maddpg/matd3"),
-        ({"actor_agent_index": True, "share_actor": False}, "actor_agent_index: only the shared actor"),
+        ({"actor_agent_index": True}, r"'actor_agent_index' was retired \(the algorithm's own.*got True"),
+        ({"reward_mode": "global"}, r"'reward_mode' was retired \(every UAV paid all UAVs' penalties"),
         ({"n_uavs": 0}, "n_uavs"),
-        ({"uav_penalty_weight": -1}, "uav_penalty_weight: expected a non-negative number"),
+        ({"uav_penalty_weight": 10}, r"'uav_penalty_weight' was retired .*; only 1.0, what runs now always do"),
         ({"uav_penalty_head": 10, "algo": "td3"}, "uav_penalty_head: td3's critic is SB3's, with one head"),
         ({"uav_penalty_head": -1}, r"uav_penalty_head: expected None or a finite number >= 0, got -1"),
         ({"arrival_radius": 0.1}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"arrival_radius": -0.02}, r"arrival_radius: expected 0 < radius < the target radius 0.1"),
         ({"observation_encoding": "spec"}, "arrival_radius: .*with observation_encoding 'spec' set arrival_radius 0"),
-        ({"hold_in_training": True, "arrival_radius": 0}, "hold_in_training: there is no hold to train with"),
     ],
 )
 def test_config_errors_name_the_key(tmp_path, document, message):

@@ -88,12 +88,9 @@ class StepRules:
         uav_radius: float = UAV_RADIUS,
         target_radius: float = TARGET_RADIUS,
         threat_radius: float = THREAT_RADIUS,
-        uav_penalty_weight: float = 1.0,
     ) -> None:
         if not sigma >= 0:  # NaN too
             raise ValueError(f"sigma: expected a non-negative number, got {sigma!r}")
-        if not 0 <= uav_penalty_weight < np.inf:
-            raise ValueError(f"uav_penalty_weight: expected a finite number >= 0, got {uav_penalty_weight!r}")
         if n_targets < 1:
             raise ValueError(f"n_targets: expected at least one target, got {n_targets}")
         self.n_targets = n_targets
@@ -117,8 +114,6 @@ class StepRules:
         self.by_kind = np.zeros((n_targets + n_others + n_threats, 2))
         self.by_kind[n_targets : n_targets + n_others, 0] = 1
         self.by_kind[n_targets + n_others :, 1] = 1
-        # The same, weighing the UAV columns by uav_penalty_weight: r2_i scaled, r3_i as it is
-        self.penalty_by_kind = self.by_kind * [uav_penalty_weight, 1.0]
         self._zeros = np.zeros(n_uavs)
         self._uncovered = np.full(n_targets, -1)
 
@@ -134,10 +129,10 @@ class StepRules:
         if not np.count_nonzero(distances < self.attention):  # nothing inside a ring nor a target: the common case
             zeros = self._zeros.tolist()
             return StepTerms(r1, zeros, zeros, [0] * len(zeros), [0] * len(zeros), 0, 0, self._uncovered.copy(), False)
-        # Algorithms 2 and 3: r2_i = -w sum_{j != i} max(0, 2 r_U + sigma - d_ij) (w = uav_penalty_weight, the
-        # paper's 1), r3_i = -sum_k max(0, r_U + r_D + sigma - d_ik), as sums of min(0, d - ring):
+        # Algorithms 2 and 3: r2_i = -sum_{j != i} max(0, 2 r_U + sigma - d_ij),
+        # r3_i = -sum_k max(0, r_U + r_D + sigma - d_ik), as sums of min(0, d - ring):
         # (n_uavs, n_columns) @ (n_columns, 2) -> [r2, r3].
-        r2, r3 = (np.minimum(0.0, distances - self.rings) @ self.penalty_by_kind).T.tolist()
+        r2, r3 = (np.minimum(0.0, distances - self.rings) @ self.by_kind).T.tolist()
         uav_collisions, threat_collisions = ((distances < self.contact_distances) @ self.by_kind).T.astype(int).tolist()
         covered_by, task_complete = assign_coverage(uav_to_target < self.target_radius, uav_to_target)
         return StepTerms(

@@ -38,8 +38,7 @@ Per UAV, on the positions after the step's move (paper Algorithms 1-3):
 - `r1 = -sum_j min_i d(U_i, T_j)` (shared),
 - `r2_i = -sum_{j != i} max(0, 0.05 + 0.05 + sigma - d(U_i, U_j))`,
 - `r3_i = -sum_k max(0, 0.05 + 0.15 + sigma - d(U_i, D_k))`.
-`reward_mode="mixed"` gives `r1 + r2_i + r3_i`; `"global"` gives every UAV `r1 + sum_i (r2_i + r3_i)`.
-`uav_penalty_weight` multiplies r2_i (default 1, the paper's reward; not in the spec).
+UAV i's reward is `r1 + r2_i + r3_i`.
 
 ## Starting State
 A new random layout every episode from the env's seeded `np_random`, by rejection sampling in this order: threats in
@@ -64,8 +63,8 @@ or -1; one-to-one when the task is complete), `task_complete` and `TimeLimit.tru
 
 ## Arguments
 `n_uavs=3, n_targets=None (= n_uavs), n_threats=2, sigma=0.1, max_steps=50, target_speed=0.0, max_speed=1.0,
-dt=0.1, action_noise=0.0, reward_mode="mixed", render_mode=None, uav_radius=0.05, target_radius=0.10,
-threat_radius=0.15, uav_penalty_weight=1.0`. Invalid values raise `ValueError` naming the argument, among them more
+dt=0.1, action_noise=0.0, render_mode=None, uav_radius=0.05, target_radius=0.10, threat_radius=0.15`.
+Invalid values raise `ValueError` naming the argument, among them more
 UAVs or threats than the area `[-1, 1]^2` holds (`stapp_sb3.envs.scenario.check_entity_counts`); counts too crowded
 for random spawning fail at `reset` with a message.
 
@@ -76,6 +75,7 @@ for random spawning fail at `reset` with a message.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -95,7 +95,25 @@ from stapp_sb3.envs.core import (
 from stapp_sb3.envs.layout import ObservationLayout
 from stapp_sb3.envs.scenario import Layout, ScenarioError, check_entity_counts, parse_layout, random_layout
 
-REWARD_MODES = ("mixed", "global")
+# Arguments of earlier versions, with the one value each may still carry: the value the env now always has.
+# A recorded env config (a model's zip, a manifest entry, a run's config) holding one at that value still loads.
+RETIRED_ARGUMENTS = {
+    "reward_mode": ("mixed", "every UAV paid all UAVs' penalties ('global') did not collide less"),
+    "uav_penalty_weight": (1.0, "it changed the paper's reward; the critics' UAV-UAV head, reward_term_head, keeps it"),
+}
+
+
+def current_arguments(recorded: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """``recorded`` env arguments less the retired ones (``RETIRED_ARGUMENTS``) at the value the env now always
+    has; a retired argument at another value is a ValueError naming ``source``, as it would fly another env."""
+    arguments = dict(recorded)
+    for name, (value, finding) in RETIRED_ARGUMENTS.items():
+        if name in arguments and arguments.pop(name) != value:
+            raise ValueError(
+                f"{source}: env argument {name!r} was retired ({finding}); only {value!r}, what the env now always"
+                f" does, is accepted, got {recorded[name]!r}"
+            )
+    return arguments
 
 
 def _check_count(name: str, value: Any, minimum: int) -> int:
@@ -133,12 +151,10 @@ class raw_env(ParallelEnv, EzPickle):
         max_speed: float = 1.0,
         dt: float = 0.1,
         action_noise: float = 0.0,
-        reward_mode: str = "mixed",
         render_mode: str | None = None,
         uav_radius: float = UAV_RADIUS,
         target_radius: float = TARGET_RADIUS,
         threat_radius: float = THREAT_RADIUS,
-        uav_penalty_weight: float = 1.0,
     ) -> None:
         EzPickle.__init__(
             self,
@@ -151,12 +167,10 @@ class raw_env(ParallelEnv, EzPickle):
             max_speed=max_speed,
             dt=dt,
             action_noise=action_noise,
-            reward_mode=reward_mode,
             render_mode=render_mode,
             uav_radius=uav_radius,
             target_radius=target_radius,
             threat_radius=threat_radius,
-            uav_penalty_weight=uav_penalty_weight,
         )
         self.n_uavs = _check_count("n_uavs", n_uavs, 1)
         self.n_targets = self.n_uavs if n_targets is None else _check_count("n_targets", n_targets, 1)
@@ -169,9 +183,6 @@ class raw_env(ParallelEnv, EzPickle):
         self.max_speed = _check_number("max_speed", max_speed, positive=True)
         self.dt = _check_number("dt", dt, positive=True)
         self.action_noise = _check_number("action_noise", action_noise)
-        if reward_mode not in REWARD_MODES:
-            raise ValueError(f"reward_mode: expected one of {REWARD_MODES}, got {reward_mode!r}")
-        self.reward_mode = reward_mode
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             modes = self.metadata["render_modes"]
             raise ValueError(f"render_mode: expected None or one of {modes}, got {render_mode!r}")
@@ -196,10 +207,7 @@ class raw_env(ParallelEnv, EzPickle):
         n_entities = self.n_targets + self.n_uavs + self.n_threats
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(2 * n_entities + 2 * self.n_uavs,), dtype=np.float32)
         radii = (self.sizes["agent"], self.sizes["target"], self.sizes["threat"])
-        self.uav_penalty_weight = _check_number("uav_penalty_weight", uav_penalty_weight)
-        self._rules = StepRules(
-            self.n_uavs, self.n_targets, self.n_threats, self.sigma, *radii, self.uav_penalty_weight
-        )
+        self._rules = StepRules(self.n_uavs, self.n_targets, self.n_threats, self.sigma, *radii)
         self._uav_slice = slice(self.n_targets, self.n_targets + self.n_uavs)
         self._threat_slice = slice(self.n_targets + self.n_uavs, n_entities)
 
@@ -391,11 +399,7 @@ class raw_env(ParallelEnv, EzPickle):
         observations, distances = self._observe()
         terms = self._rules.terms(distances)
         self._last_terms = terms
-        penalties = [r2 + r3 for r2, r3 in zip(terms.r2, terms.r3)]
-        if self.reward_mode == "global":
-            rewards = [terms.r1 + float(np.add.reduce(penalties))] * self.n_uavs
-        else:
-            rewards = [terms.r1 + penalty for penalty in penalties]
+        rewards = [terms.r1 + (r2 + r3) for r2, r3 in zip(terms.r2, terms.r3)]
         truncated = not terms.task_complete and self._steps >= self.max_steps
         agents = self.agents
         step_result = (

@@ -30,7 +30,7 @@ from stapp_sb3.maddpg.policies import (
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
 
-POLICY_GRADIENTS = ("replayed", "current", "joint")
+POLICY_GRADIENTS = ("replayed", "joint")
 
 
 class MADDPG(OffPolicyAlgorithm):
@@ -45,8 +45,8 @@ class MADDPG(OffPolicyAlgorithm):
     Assumptions: every agent has the same observation and action space (``make_vec_env`` refuses others and says
     how to pad them), and all agents of a sub-env end their episodes together. ``policy_gradient="joint"`` (MATD3's
     default) assumes a cooperative game: every actor ascends the sum of all agents' Q-values. For mixed or
-    competitive games use ``"replayed"`` (eq. 4, MADDPG's default) or ``"current"``, where actor i ascends only
-    its own Q_i, and ``share_critic=False`` so that each agent's critic fits only its own reward.
+    competitive games use ``"replayed"`` (eq. 4, MADDPG's default), where actor i ascends only its own Q_i,
+    and ``share_critic=False`` so that each agent's critic fits only its own reward.
 
     :param policy: "MlpPolicy" or a ``MADDPGPolicy`` class
     :param env: the VecEnv; its ``n_agents`` attribute (``make_vec_env`` sets it) gives the agents of one sub-env
@@ -75,10 +75,9 @@ class MADDPG(OffPolicyAlgorithm):
     :param target_policy_noise: std of the noise added to target actions (MATD3's smoothing; 0: none)
     :param target_noise_clip: clip of that noise
     :param policy_gradient: what the actors ascend. "replayed" (eq. 4, Lowe et al.): actor i ascends its critic
-        Q_i at a_i = mu_i(o_i), the other agents' actions from the buffer. "current": the same with the other agents'
-        actions from their current actors, a_j = mu_j(o_j). "joint" (FACMAC's centralised policy gradient, Peng et
-        al. 2021): every actor ascends sum_i Q_i at the current joint action, so an agent's actor also learns how its
-        action changes the other agents' returns
+        Q_i at a_i = mu_i(o_i), the other agents' actions from the buffer. "joint" (FACMAC's centralised policy
+        gradient, Peng et al. 2021): every actor ascends sum_i Q_i at the current joint action, so an agent's actor
+        also learns how its action changes the other agents' returns
     :param n_agents: agents per sub-env (None: the VecEnv's ``n_agents``; given, it must agree with it)
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard folder (None: none)
@@ -294,13 +293,11 @@ class MADDPG(OffPolicyAlgorithm):
     def policy_objective(self, observations: th.Tensor, stored_actions: th.Tensor) -> th.Tensor:
         """The first critic's Q_i that the actors ascend, (B, N), from observations (B, N, obs) and the buffer's
         actions (B, N, act). "replayed", eq. 4: Q_i(x, a_1, .., mu_i(o_i), .., a_N), only Q_i reaching actor i;
-        "current": the same at a_j = mu_j(o_j) (no gradient through j != i); "joint": Q_i(x, mu_1(o_1), ..,
-        mu_N(o_N)), every Q_i reaching every actor."""
+        "joint": Q_i(x, mu_1(o_1), .., mu_N(o_N)), every Q_i reaching every actor."""
         policy_actions = self.actor(observations)  # (B, N, act)
         if self.policy_gradient == "joint":
             return self.critic(observations, policy_actions, first_critic_only=True)[0]
-        others = stored_actions if self.policy_gradient == "replayed" else policy_actions.detach()
-        return self.critic.q_with_own_actions(observations, others, policy_actions)
+        return self.critic.q_with_own_actions(observations, stored_actions, policy_actions)
 
     def predict(  # type: ignore[override]  # a dict of observations gives a dict of actions
         self,

@@ -396,8 +396,8 @@ def _write(path: str, records: Sequence[EpisodeRecord], run: dict[str, Any]) -> 
     style = _Style(run["env_config"])
     dt_ns = round(run["env_config"]["dt"] * 1e9)
     channels = _Channels()
-    # zstd level 1: on these files (every frame repeats the paths of the one before) as small as the default
-    # level's, in about half its time (measured with benchmarks/mcap_write.py).
+    # zstd level 1: every frame repeats the paths of the one before, which the fastest level already finds
+    # (sizes and times in docs/benchmarks.md, benchmarks/mcap_write.py).
     options = foxglove.mcap.MCAPWriteOptions(compression_level=1)
     try:  # path is atomic_path's temporary file, created empty for this write
         with foxglove.open_mcap(path, allow_overwrite=True, context=channels.context, writer_options=options) as writer:
