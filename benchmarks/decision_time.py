@@ -22,6 +22,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from stapp_sb3 import MATD3, make_vec_env, mutapp_v0
 from stapp_sb3.envs.scenario import generate_scenarios
+from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.planners import ClassicalPlanner
 from stapp_sb3.policy import ModelPolicy, load_policy
 from stapp_sb3.rollout import run_episode
@@ -78,7 +79,7 @@ def main() -> None:
         model = MATD3("MlpPolicy", make_vec_env(1, seed=0, n_uavs=n_uavs, n_threats=n_threats), device="cpu")
         encoded_env = make_vec_env(1, seed=0, observation_encoding="assignment", n_uavs=n_uavs, n_threats=n_threats)
         encoded_model = MATD3("MlpPolicy", encoded_env, device="cpu")
-        encoded_model.observation_encoding = "assignment"
+        ModelRecord(observation_encoding="assignment").attach(encoded_model)
         env = mutapp_v0.raw_env(n_uavs=n_uavs, n_threats=n_threats)
         shipped = Recorder(load_policy(SHIPPED[n_uavs], env))
         for layout in generate_scenarios(10, 1, n_uavs, n_uavs, n_threats, 0.0).layouts:

@@ -16,6 +16,7 @@ import numpy as np
 
 from stapp_sb3.arrival import ArrivalHold
 from stapp_sb3.envs.encoding import AssignmentEncoding, make_encoding
+from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.pretrained import ALIASES, PRETRAINED_DIR, verified_model_file
 from stapp_sb3.safe_load import load_model
 
@@ -80,12 +81,13 @@ class ModelPolicy:
 
     @classmethod
     def for_env(cls, model: Any, name: str, env: Any, arrival_radius: float | None = None) -> ModelPolicy:
-        """The model with the observation encoding it records (``model.observation_encoding``, "spec" if none) and
-        the arrival hold of ``arrival_radius`` (None: the one the model records, ``model.arrival_radius``; 0: off)."""
+        """The model with the observation encoding it records (``ModelRecord``) and the arrival hold of
+        ``arrival_radius`` (None: the one the model records; 0: off)."""
+        record = ModelRecord.of(model)
         if arrival_radius is None:
-            arrival_radius = getattr(model, "arrival_radius", 0.0)
+            arrival_radius = record.arrival_radius
         arrival = ArrivalHold.for_env(arrival_radius, env.unwrapped) if arrival_radius else None
-        return cls(model, name, make_encoding(getattr(model, "observation_encoding", "spec"), env), arrival)
+        return cls(model, name, make_encoding(record.observation_encoding, env), arrival)
 
     def reset(self) -> None:
         pass
@@ -153,8 +155,9 @@ def recorded_env_config(spec: str) -> dict[str, Any]:
             data = json.loads(archive.read("data"))
     except (zipfile.BadZipFile, KeyError, OSError, ValueError):
         return {}  # load_policy names what is wrong with the file
-    recorded = data.get("env_config") if isinstance(data, dict) else None
-    return current_arguments(recorded, f"{path}: env_config") if isinstance(recorded, dict) else {}
+    if not isinstance(data, dict) or not isinstance(data.get("env_config"), dict):
+        return {}
+    return current_arguments(ModelRecord.from_data(data).env_config, f"{path}: env_config")
 
 
 def _import(qualified: str) -> Any:
@@ -206,10 +209,10 @@ def load_policy(
 
 
 def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None = None) -> Policy:
-    """``model`` flying ``env`` as it was trained to: with its observation encoding, its arrival hold
-    (``model.arrival_radius``, unless ``arrival_radius`` overrides it) and behind the safety filter if it records
-    one (``model.safety_filter``). Refused if trained for another world (its observation size after its encoding,
-    or its number of UAVs where its actors need it)."""
+    """``model`` flying ``env`` as it was trained to, as its ``ModelRecord`` says: with its observation encoding,
+    its arrival hold (unless ``arrival_radius`` overrides it) and behind the safety filter if it records one.
+    Refused if trained for another world (its observation size after its encoding, or its number of UAVs where its
+    actors need it)."""
     policy = ModelPolicy.for_env(model, spec, env, arrival_radius)
     model_shape = model.observation_space.shape
     if policy.encoding is None:
@@ -238,8 +241,8 @@ def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None =
 
 
 def model_policy_behind_filter(model: Any, policy: Policy, env: Any) -> Policy:
-    """``policy`` behind the safety filter if its model records one (``model.safety_filter``)."""
-    if getattr(model, "safety_filter", False):
+    """``policy`` behind the safety filter if its model records one (``ModelRecord``)."""
+    if ModelRecord.of(model).safety_filter:
         return _import("stapp_sb3.safety:SafetyFilter").for_env(policy, env)
     return policy
 

@@ -43,6 +43,7 @@ from stapp_sb3.atomic_write import atomic_path, write_json_atomic, write_text_at
 from stapp_sb3.config import config_table, save_yaml
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
+from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.train_config import POLICIES, TrainConfig, env_name, load_train_config
 from stapp_sb3.training_episodes import TrainingEpisodes
 from stapp_sb3.vec import make_vec_env
@@ -148,11 +149,7 @@ def build_model(config: TrainConfig, env: VecEnv) -> BaseAlgorithm:
     keywords = algorithm_keywords(config)
     keywords["buffer_size"] = max(min(config.buffer_size, config.total_timesteps), 1)  # never more than it will hold
     model = algorithm_class(config.algo)(POLICIES[config.policy], env, **keywords)
-    # Saved with the model (SB3 keeps instance attributes in its zip), read back by stapp_sb3.policy.model_policy.
-    model.env_config = dict(config.env_kwargs)  # type: ignore[attr-defined]  # what stapp evaluate/record fly it on
-    model.observation_encoding = config.observation_encoding  # type: ignore[attr-defined]
-    model.safety_filter = config.shield  # type: ignore[attr-defined]
-    model.arrival_radius = config.arrival_radius  # type: ignore[attr-defined]
+    ModelRecord(config.env_kwargs, config.observation_encoding, config.arrival_radius, config.shield).attach(model)
     return model
 
 
@@ -564,7 +561,7 @@ def resume_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorit
     buffer = f" and {checkpoint.replay_buffer.name}" if checkpoint.replay_buffer is not None else ""
     print(f"resuming from {checkpoint.model}{buffer}", flush=True)
     data, _, _ = load_from_zip_file(checkpoint.model, device="cpu", load_data=True)
-    trained_on = (data or {}).get("observation_encoding", "spec")
+    trained_on = ModelRecord.from_data(data or {}).observation_encoding
     if trained_on != config.observation_encoding:
         raise ValueError(
             f"observation_encoding: {checkpoint.model} was trained on {trained_on!r}, "
@@ -574,8 +571,8 @@ def resume_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorit
     # As keyword arguments, not custom_objects: SB3 applies those only to keys the zip has, and a checkpoint of
     # an older version may lack one (policy_gradient before 0.2.2)
     model = algorithm_class(config.algo).load(checkpoint.model, env=env, device=config.device, **overrides)
-    model.safety_filter = config.shield  # type: ignore[attr-defined]  # a resumed run may go on behind the filter
-    model.arrival_radius = config.arrival_radius  # type: ignore[attr-defined]
+    # a resumed run may go on behind the filter, or fly with another hold
+    ModelRecord.of(model).replace(safety_filter=config.shield, arrival_radius=config.arrival_radius).attach(model)
     if checkpoint.replay_buffer is not None:
         load_replay_buffer(model, checkpoint.replay_buffer)
     keep_previous_log(run_dir, model.num_timesteps)

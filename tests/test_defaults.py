@@ -15,6 +15,7 @@ from stable_baselines3 import DDPG, TD3
 
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.maddpg import MADDPG, MATD3
+from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.train_config import ENV_FIELDS, TrainConfig
 from stapp_sb3.training import algorithm_keywords
 from stapp_sb3.vec import make_vec_env
@@ -89,8 +90,8 @@ def python_default(algo: str, setting: str) -> Any:
         return inspect.signature(raw_env).parameters[setting].default
     if setting == "seed":
         return vec["seed"].default, algorithm["seed"].default
-    if setting == "arrival_radius":  # the hold a model flies with: load_policy reads model.arrival_radius, 0 if none
-        return getattr(CLASSES[algo], "arrival_radius", 0.0)
+    if setting == "arrival_radius":  # the hold a model flies with: what its ModelRecord holds, 0 if none
+        return ModelRecord.of(CLASSES[algo]).arrival_radius
     if setting == "torch_threads":  # 0 (TrainConfig's "torch's default"): neither takes or sets it
         return 0 if "torch_threads" not in {*vec, *algorithm} else None
     if setting == "progress_bar":

@@ -4,7 +4,7 @@ Copies ``RUN_DIR/best_model.zip`` (or ``--model``) to ``stapp_sb3/pretrained/NAM
 entry from the run folder: the ``stapp train`` command that reproduces it (the config's differences from the
 defaults), seed, algorithm, wall time, timesteps, git revision, and the sha256 of the shipped zip (checked before
 every load of the name). ``--safety-filter`` ships a model trained without the filter so that it flies behind it
-(``model.safety_filter = True``; the manifest says so);
+(its ``ModelRecord`` says so, and the manifest);
 ``--arrival-radius R`` sets the arrival hold it flies with (``stapp_sb3.arrival``; default: the run's);
 ``--n-uavs N --n-threats D`` ship a model that flies any counts (the entity policy) for another world than its run's.
 """
@@ -20,6 +20,7 @@ from pathlib import Path
 
 from stapp_sb3.atomic_write import atomic_path, write_json_atomic
 from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.policy import model_policy
 from stapp_sb3.pretrained import MANIFEST, PRETRAINED_DIR, manifest
 from stapp_sb3.safe_load import algorithm_of, file_sha256
@@ -62,10 +63,12 @@ def ship(
     model = algorithm_of(source).load(source, device="cpu")  # the run's own model: trusted, loaded by SB3 itself
     info = json.loads((run_dir / "run_info.json").read_text())
     changed = (safety_filter and not config.shield) or arrival_radius is not None
+    record = ModelRecord.of(model)
     if arrival_radius is not None:
-        model.arrival_radius = arrival_radius  # type: ignore[attr-defined]
+        record = record.replace(arrival_radius=arrival_radius)
     if safety_filter:
-        model.safety_filter = True  # type: ignore[attr-defined]
+        record = record.replace(safety_filter=True)
+    record.attach(model)
     env_kwargs = {**config.env_kwargs, **(world or {})}
     model_policy(model, name, raw_env(**env_kwargs))  # refuses what it could not fly, before anything is written
     entry = {
@@ -80,9 +83,9 @@ def ship(
         "git_revision": info.get("git_revision"),
         "resumed_at_revisions": info.get("resumed_at_revisions", []),
         "stapp_sb3": info.get("stapp_sb3"),
-        "observation_encoding": getattr(model, "observation_encoding", "spec"),
+        "observation_encoding": record.observation_encoding,
         "safety_filter": "trained behind it" if config.shield else ("added at shipping" if safety_filter else "none"),
-        "arrival_radius": getattr(model, "arrival_radius", 0.0),
+        "arrival_radius": record.arrival_radius,
     }
     if world:
         flown = ", ".join(f"{key} {value}" for key, value in world.items())
