@@ -1,6 +1,6 @@
 """The paper's experiments as the paper ran them: Table 1 (sigma 0, 0.1, 0.2, 0.3 at N = 3) and the scaling study
 (N = 3, 4, 5 at sigma 0.1; Figs. 7-9), each run trained with the paper preset (``PAPER_SETTINGS``) for the paper's
-150,000 episodes, or fewer by the convergence rule of ``stapp_sb3.training_episodes``.
+150,000 episodes, or fewer by the convergence rule of ``stapp_sb3.training.episodes``.
 
 A study's runs are trials of an Optuna study in the storage ``stapp tune`` uses (a journal file under
 ``work_dir`` by default, or ``--storage``: a journal on a shared disk, or PostgreSQL), one trial per
@@ -26,8 +26,10 @@ from stapp_sb3.atomic_write import atomic_path, write_json_atomic, write_text_at
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.evaluation import evaluate
 from stapp_sb3.pretrained import ALIASES
-from stapp_sb3.training import TrainConfig, evaluation_layouts, resume_config, train
-from stapp_sb3.training_episodes import training_tcr
+from stapp_sb3.training.callbacks import evaluation_layouts
+from stapp_sb3.training.config import TrainConfig, resume_config
+from stapp_sb3.training.episodes import training_tcr
+from stapp_sb3.training.run import train
 
 # Paper, Table 1 (N_U = 3, 150,000 training episodes): sigma -> (CPBAA, CPBAT, TCR).
 PAPER_TABLE1 = {
@@ -56,7 +58,7 @@ PAPER_SETTINGS: dict[str, tuple[Any, str]] = {
     "net_arch": ([128, 128], "2-layer 128-unit MLPs (l. 43; Lowe et al.'s code: 64)"),
     "max_steps": (50, "50 steps an episode (l. 239)"),
     "episodes": (PAPER_EPISODES, "150,000 training episodes (l. 239)"),
-    "convergence_episodes": (CONVERGENCE_EPISODES, "stated convergence rule (stapp_sb3.training_episodes)"),
+    "convergence_episodes": (CONVERGENCE_EPISODES, "stated convergence rule (stapp_sb3.training.episodes)"),
     "learning_rate": (1e-2, "Lowe et al.'s code: lr 1e-2 (the paper: original configuration, l. 261)"),
     "batch_size": (1024, "Lowe et al.'s code: batch 1024"),
     "gamma": (0.95, "Lowe et al.'s code: gamma 0.95"),

@@ -16,8 +16,8 @@ from stable_baselines3 import DDPG, TD3
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.maddpg import MADDPG, MATD3
 from stapp_sb3.model_record import ModelRecord
-from stapp_sb3.train_config import ENV_FIELDS, TrainConfig
 from stapp_sb3.training import algorithm_keywords
+from stapp_sb3.training.config import ENV_FIELDS, TrainConfig
 from stapp_sb3.vec import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -24,14 +24,8 @@ from stapp_sb3.envs.encoding import AssignmentEncoding
 from stapp_sb3.evaluation import evaluate_random
 from stapp_sb3.policy import RandomPolicy, load_policy
 from stapp_sb3.safety import SafetyFilter
-from stapp_sb3.training import (
-    TrainConfig,
-    checkpoint_step,
-    latest_checkpoint,
-    load_train_config,
-    resume_config,
-    train,
-)
+from stapp_sb3.training import TrainConfig, latest_checkpoint, load_train_config, resume_config, train
+from stapp_sb3.training.checkpoints import checkpoint_step
 from stapp_sb3.vec import make_vec_env
 
 
@@ -224,7 +218,7 @@ def test_interrupt_saves_a_checkpoint(tmp_path):
 
 CHILD = """
 import os, signal, sys
-from stapp_sb3 import training
+from stapp_sb3.training import callbacks, run
 from stapp_sb3.cli import main
 {patch}
 sys.exit(main({argv!r}))
@@ -276,12 +270,12 @@ def test_sigterm_saves_a_checkpoint_and_exits_with_a_message(tmp_path, num_cpus)
     """SIGTERM to the whole process group, as systemd and Slurm send it: with num_cpus 2 it reaches the env
     workers too, which ignore it (they inherit that) and are closed after the checkpoint."""
     patch = """
-original = training.CheckpointEveryCallback._on_step
+original = callbacks.CheckpointEveryCallback._on_step
 def on_step(self):
     if self.num_timesteps == 240:
         os.killpg(0, signal.SIGTERM)
     return original(self)
-training.CheckpointEveryCallback._on_step = on_step
+callbacks.CheckpointEveryCallback._on_step = on_step
 """
     child, run_dir = train_in_child(tmp_path, patch, num_cpus=num_cpus)
     assert child.returncode == 128 + signal.SIGTERM, child.stderr
@@ -346,13 +340,13 @@ def test_a_truncated_buffer_of_an_older_version_is_a_one_line_error(tmp_path, ca
 def test_resuming_twice_from_one_checkpoint_keeps_both_logs_and_the_killed_segments_time(tmp_path):
     first = train(tiny_config(tmp_path, total_timesteps=300, eval_freq=0))
     patch = """
-training.RUN_INFO_EVERY = 0.0
-original = training.CheckpointEveryCallback._on_step
+run.RUN_INFO_EVERY = 0.0
+original = callbacks.CheckpointEveryCallback._on_step
 def on_step(self):
     if self.num_timesteps == 480:
         os.kill(os.getpid(), signal.SIGKILL)
     return original(self)
-training.CheckpointEveryCallback._on_step = on_step
+callbacks.CheckpointEveryCallback._on_step = on_step
 """
     killed = run_child(["train", "--resume", str(first.run_dir), "--total-timesteps", "900"], patch)
     assert killed.returncode == -signal.SIGKILL

@@ -4,7 +4,7 @@ and its record carried by the model's checkpoints."""
 from __future__ import annotations
 
 from stapp_sb3 import MADDPG, make_vec_env
-from stapp_sb3.training_episodes import WINDOW, TrainingEpisodes, converged, training_tcr
+from stapp_sb3.training.episodes import WINDOW, TrainingEpisodes, converged, training_tcr
 
 SMALL = dict(learning_starts=10_000, batch_size=16, buffer_size=2_000, policy_kwargs={"net_arch": [8]}, seed=0)
 

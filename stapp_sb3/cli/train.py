@@ -7,7 +7,7 @@ import signal
 from pathlib import Path
 
 from stapp_sb3.config import add_config_arguments, config_from_args
-from stapp_sb3.train_config import TrainConfig
+from stapp_sb3.training.config import TrainConfig
 
 COMMAND = "train"
 HELP = "train MATD3/MADDPG (centralized critics) or SB3's TD3/DDPG (parameter sharing) on the MUTAPP env"
@@ -31,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from stapp_sb3.training import resume_config, train
+    from stapp_sb3.training.config import resume_config
+    from stapp_sb3.training.run import train
 
     if args.resume:
         if args.config or args.preset:

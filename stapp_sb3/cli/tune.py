@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from stapp_sb3.train_config import ALGORITHMS
+from stapp_sb3.training.config import ALGORITHMS
 from stapp_sb3.tuning.storage import STORAGE_ENV
 from stapp_sb3.tuning.study_config import OBJECTIVES, StudyConfig
 

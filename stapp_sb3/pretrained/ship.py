@@ -24,7 +24,7 @@ from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.policy import model_policy
 from stapp_sb3.pretrained import MANIFEST, PRETRAINED_DIR, manifest
 from stapp_sb3.safe_load import algorithm_of, file_sha256
-from stapp_sb3.training import TrainConfig, load_train_config
+from stapp_sb3.training.config import TrainConfig, load_train_config
 
 # Fields that only say where and how loudly a run writes: left out of the reproducing command.
 OUTPUT_FIELDS = {"log_dir", "progress_bar", "verbose"}

@@ -16,7 +16,7 @@ import optuna
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
-from stapp_sb3.training import train
+from stapp_sb3.training.run import train
 from stapp_sb3.tuning.search_spaces import PARAM_SAMPLERS
 from stapp_sb3.tuning.storage import worker_identity
 from stapp_sb3.tuning.study_config import StudyConfig

@@ -16,7 +16,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from stapp_sb3.atomic_write import atomic_path, write_text_atomic
 from stapp_sb3.config import config_from_dict, save_yaml
-from stapp_sb3.train_config import TrainConfig
+from stapp_sb3.training.config import TrainConfig
 
 # Run bookkeeping a trial sets for itself; the best config gets TrainConfig's defaults back.
 BOOKKEEPING_FIELDS = ("log_dir", "progress_bar", "verbose")

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from stapp_sb3.config import config_from_dict, load_yaml, option
-from stapp_sb3.train_config import ALGORITHMS, TrainConfig
+from stapp_sb3.training.config import ALGORITHMS, TrainConfig
 from stapp_sb3.tuning.search_spaces import check_search_names
 
 OBJECTIVES = ("tcr", "multi")

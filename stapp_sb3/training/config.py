@@ -249,3 +249,11 @@ def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None)
 def env_name(config: TrainConfig) -> str:
     """``mutapp_n3d2`` (``_moving`` when targets move)."""
     return f"mutapp_n{config.n_uavs}d{config.n_threats}" + ("_moving" if config.target_speed > 0 else "")
+
+
+def resume_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
+    """The config a run folder was trained with (``config.yaml``), with ``overrides`` (e.g. a longer budget)."""
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        raise ValueError(f"--resume {run_dir}: no config.yaml (not a stapp run folder)")
+    return load_train_config(path, overrides)
