@@ -147,31 +147,49 @@ def save_yaml(path: str | Path, config: Any) -> None:
 def add_config_arguments(
     parser: argparse.ArgumentParser, cls: type, title: str | None = None, required: tuple[str, ...] = ()
 ) -> None:
-    """One ``--flag`` per field (underscores become dashes), in a group named ``title``; flags not given stay absent
-    from the namespace; the fields named in ``required`` are flags the command line must give."""
+    """One ``--flag`` per field (underscores become dashes); flags not given stay absent from the namespace; the
+    fields named in ``required`` are flags the command line must give. A class composed of dataclass bases (as
+    ``TrainConfig`` is) gets one group per base, titled by its docstring; a flat one one group named ``title``."""
     hints = _field_types(cls)
-    group = parser.add_argument_group(title or f"{cls.__name__} options (also YAML keys of --config)")
-    for field in dataclasses.fields(cls):
-        base, optional = _split_optional(hints[field.name])
-        default = field.default if field.default is not dataclasses.MISSING else field.default_factory()  # type: ignore[misc,operator]
-        shown = field.metadata.get("default_help")
-        help_text = field.metadata.get("help", "") + (
-            "" if shown == "" else f" (default: {default if shown is None else shown})"
-        )
-        kwargs: dict[str, Any] = {"dest": field.name, "default": argparse.SUPPRESS, "help": help_text}
-        if field.name in required:
-            kwargs["required"] = True
-        if field.metadata.get("metavar"):
-            kwargs["metavar"] = field.metadata["metavar"]
-        if field.metadata.get("choices"):
-            kwargs["choices"] = field.metadata["choices"]
-        if base is bool:
-            group.add_argument(flag(field.name), action=argparse.BooleanOptionalAction, **kwargs)
-        elif typing.get_origin(base) is list:
-            (item_type,) = typing.get_args(base)
-            group.add_argument(flag(field.name), nargs="+", type=item_type, **kwargs)
-        else:
-            group.add_argument(flag(field.name), type=_none_or(base) if optional else base, **kwargs)
+    for group_title, fields in _field_groups(cls, title or f"{cls.__name__} options (also YAML keys of --config)"):
+        group = parser.add_argument_group(group_title)
+        for field in fields:
+            _add_argument(group, field, hints[field.name], field.name in required)
+
+
+def _field_groups(cls: type, title: str) -> list[tuple[str, list[dataclasses.Field]]]:
+    """The fields of ``cls`` by the dataclass (``cls`` or a base) that declares them, in field order."""
+    fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+    groups = []
+    for base in reversed(cls.__mro__):
+        declared = base.__dict__.get("__annotations__", {})
+        own = [field for field in fields if field.name in declared]
+        if own:
+            groups.append(((base.__doc__ or base.__name__).strip().rstrip("."), own))
+    return groups if len(groups) > 1 else [(title, list(fields))]
+
+
+def _add_argument(group: Any, field: dataclasses.Field, annotation: Any, required: bool) -> None:
+    base, optional = _split_optional(annotation)
+    default = field.default if field.default is not dataclasses.MISSING else field.default_factory()  # type: ignore[misc,operator]
+    shown = field.metadata.get("default_help")
+    help_text = field.metadata.get("help", "") + (
+        "" if shown == "" else f" (default: {default if shown is None else shown})"
+    )
+    kwargs: dict[str, Any] = {"dest": field.name, "default": argparse.SUPPRESS, "help": help_text}
+    if required:
+        kwargs["required"] = True
+    if field.metadata.get("metavar"):
+        kwargs["metavar"] = field.metadata["metavar"]
+    if field.metadata.get("choices"):
+        kwargs["choices"] = field.metadata["choices"]
+    if base is bool:
+        group.add_argument(flag(field.name), action=argparse.BooleanOptionalAction, **kwargs)
+    elif typing.get_origin(base) is list:
+        (item_type,) = typing.get_args(base)
+        group.add_argument(flag(field.name), nargs="+", type=item_type, **kwargs)
+    else:
+        group.add_argument(flag(field.name), type=_none_or(base) if optional else base, **kwargs)
 
 
 def _none_or(base: type) -> Any:

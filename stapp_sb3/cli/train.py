@@ -14,7 +14,11 @@ HELP = "train MATD3/MADDPG (centralized critics) or SB3's TD3/DDPG (parameter sh
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE", help="YAML file of TrainConfig keys (flags override it)")
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        help="YAML file of TrainConfig keys, the flags below as n_uavs for --n-uavs (flags override it)",
+    )
     parser.add_argument(
         "--preset",
         choices=("paper",),

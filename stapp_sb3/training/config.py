@@ -3,6 +3,7 @@ keys and the logged table. It imports nothing heavy (the CLI builds its flags fr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,17 +13,6 @@ from stapp_sb3.config import config_from_dict, load_yaml, option
 
 ALGORITHMS = ("td3", "ddpg", "maddpg", "matd3")
 POLICIES = {"mlp": "MlpPolicy", "entity": "EntityPolicy"}  # --policy: the algorithm's policy alias
-ENV_FIELDS = (
-    "n_uavs",
-    "n_targets",
-    "n_threats",
-    "sigma",
-    "max_steps",
-    "target_speed",
-    "max_speed",
-    "dt",
-    "action_noise",
-)
 # Options of earlier versions, with the one value each may still carry (what every run now does) and what they
 # found; a config holding one at that value (a paper run's, a study's best) still loads (config_from_dict).
 RETIRED_OPTIONS = {
@@ -32,13 +22,9 @@ RETIRED_OPTIONS = {
 
 
 @dataclass
-class TrainConfig:
-    """Everything a training run depends on. Timesteps count VecEnv rows, as SB3 does (one vector step adds
-    ``n_envs * n_uavs``)."""
+class EnvOptions:
+    """Environment: the mutapp_v0 keywords of the training env (and of the evaluation env, noise off)."""
 
-    algo: str = option("matd3", "algorithm", ALGORITHMS)
-    seed: int = option(0, "random seed of the algorithm and the envs (sub-env k gets seed + k)")
-    # Environment (mutapp_v0 keywords)
     n_uavs: int = option(3, "UAVs")
     n_targets: int | None = option(None, "targets (None: as many as UAVs)")
     n_threats: int = option(2, "threat areas")
@@ -48,6 +34,15 @@ class TrainConfig:
     max_speed: float = option(1.0, "UAV speed limit")
     dt: float = option(0.1, "time step")
     action_noise: float = option(0.0, "std of the Gaussian noise on UAV moves (a training option of the env)")
+
+
+ENV_FIELDS = tuple(field.name for field in dataclasses.fields(EnvOptions))  # TrainConfig.env_kwargs
+
+
+@dataclass
+class FlightOptions:
+    """Flight: what the networks read and what they fly with (recorded in the model's ModelRecord)."""
+
     observation_encoding: str = option(
         "assignment", "what the networks read: the assignment encoding or the env's own observations (spec)"
     )
@@ -56,18 +51,18 @@ class TrainConfig:
         0.07,
         "when the model flies (evaluation, stapp evaluate), each UAV stops this far from its target's centre (0: off)",
     )
-    # Vectorization
-    n_envs: int = option(8, "copies of the env in the VecEnv")
-    num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
-    # Algorithm
-    total_timesteps: int = option(2_000_000, "training length in VecEnv rows")
-    episodes: int = option(
-        0, "stop after this many training episodes, counted over all sub-envs (0: total_timesteps alone decides)"
-    )
-    convergence_episodes: int = option(
-        0,
-        "with episodes: stop early once, past half of them, the TCR over the last 1,000 training episodes has not"
-        " risen 1 point over this many episodes (0: never)",
+
+
+@dataclass
+class AlgorithmOptions:
+    """Algorithm: the class, its policy and its hyperparameters."""
+
+    algo: str = option("matd3", "algorithm", ALGORITHMS)
+    policy: str = option(
+        "mlp",
+        "the networks: mlp (MLPs over flat observations) or entity (one actor over the sets of targets, UAVs and"
+        " threats, with a learned assignment, that flies any N; maddpg/matd3, spec observations)",
+        tuple(POLICIES),
     )
     learning_rate: float = option(1e-3, "actor learning rate (and the critics' unless critic_learning_rate is set)")
     critic_learning_rate: float | None = option(None, "critic learning rate (maddpg/matd3 only; None: learning_rate)")
@@ -99,12 +94,18 @@ class TrainConfig:
     share_critic: bool = option(
         True, "one critic trunk for all UAVs with a Q head per UAV, else one per UAV (maddpg/matd3)"
     )
-    policy: str = option(
-        "mlp",
-        "the networks: mlp (MLPs over flat observations) or entity (one actor over the sets of targets, UAVs and"
-        " threats, with a learned assignment, that flies any N; maddpg/matd3, spec observations)",
-        tuple(POLICIES),
+    uav_penalty_head: float | None = option(
+        None,
+        "the critics fit the reward's UAV-UAV penalty r2 in a head of their own, on targets this many times r2, and"
+        " count it divided by this, so the objective stays the reward's (0: one head; None: the algorithm's own, 30"
+        " for matd3 and 0 for maddpg) (maddpg/matd3)",
     )
+
+
+@dataclass
+class ImitationOptions:
+    """Imitation: DAgger from the classical planner before RL (entity policy)."""
+
     imitation_rounds: int = option(
         0, "before RL, rounds of DAgger imitating the classical planner (entity policy only; 0: none)"
     )
@@ -113,17 +114,28 @@ class TrainConfig:
     imitation_batch_size: int = option(256, "labelled observations per world (N, threats) in each imitation step")
     imitation_n_uavs: list[int] = option([3, 4, 5, 6, 7, 8, 9, 10], "the N of the imitation episodes")
     imitation_n_threats: list[int] = option([2, 4], "the threat counts of the imitation episodes")
-    uav_penalty_head: float | None = option(
-        None,
-        "the critics fit the reward's UAV-UAV penalty r2 in a head of their own, on targets this many times r2, and"
-        " count it divided by this, so the objective stays the reward's (0: one head; None: the algorithm's own, 30"
-        " for matd3 and 0 for maddpg) (maddpg/matd3)",
+
+
+@dataclass
+class RunOptions:
+    """Run: seed, budget, vectorization, devices, evaluation, checkpoints and logs."""
+
+    seed: int = option(0, "random seed of the algorithm and the envs (sub-env k gets seed + k)")
+    total_timesteps: int = option(2_000_000, "training length in VecEnv rows")
+    episodes: int = option(
+        0, "stop after this many training episodes, counted over all sub-envs (0: total_timesteps alone decides)"
     )
+    convergence_episodes: int = option(
+        0,
+        "with episodes: stop early once, past half of them, the TCR over the last 1,000 training episodes has not"
+        " risen 1 point over this many episodes (0: never)",
+    )
+    n_envs: int = option(8, "copies of the env in the VecEnv")
+    num_cpus: int = option(0, "worker processes for the envs (0: in this process)")
     device: str = option("auto", "torch device", ("auto", "cpu", "cuda"))
     torch_threads: int = option(
         1, "torch CPU threads (0: torch's default, one per core, which makes runs sharing few cores contend)"
     )
-    # Evaluation, checkpoints, logging
     eval_freq: int = option(50_000, "timesteps between evaluations (0: none)")
     eval_scenarios: str | None = option(None, "stapp-scenarios/1 file for evaluation (None: a generated set)")
     eval_episodes: int = option(100, "layouts of the generated evaluation set")
@@ -138,6 +150,12 @@ class TrainConfig:
     log_dir: str = option("logs", "folder of run folders")
     progress_bar: bool = option(True, "SB3's progress bar")
     verbose: int = option(1, "SB3 verbosity")
+
+
+@dataclass
+class TrainConfig(RunOptions, ImitationOptions, AlgorithmOptions, FlightOptions, EnvOptions):
+    """Everything a training run depends on, in groups (the bases; ``stapp train --help`` shows one per group, the
+    YAML keys are flat). Timesteps count VecEnv rows, as SB3 does (one vector step adds ``n_envs * n_uavs``)."""
 
     @classmethod
     def retired_keys(cls) -> dict[str, tuple[Any, str]]:
