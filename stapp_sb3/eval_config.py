@@ -9,9 +9,14 @@ import dataclasses
 from dataclasses import dataclass
 
 from stapp_sb3.config import flag, option
+from stapp_sb3.training.config import EnvOptions
 
-# The env a policy flies when neither a flag nor the policy's model says otherwise.
-ENV_DEFAULTS = {"n_uavs": 3, "n_targets": None, "n_threats": 2, "target_speed": 0.0, "sigma": 0.1, "max_steps": 50}
+# The env a policy flies when neither a flag nor the policy's model says otherwise: the env's defaults, as
+# TrainConfig's env options state them (tests/test_defaults.py holds those to the env's constructor).
+ENV_DEFAULTS = {
+    name: getattr(EnvOptions, name)
+    for name in ("n_uavs", "n_targets", "n_threats", "target_speed", "sigma", "max_steps")
+}
 # The fields that describe random layouts: a scenario set fixes these itself.
 LAYOUT_FIELDS = ("n_uavs", "n_targets", "n_threats", "target_speed")
 

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from stapp_sb3.atomic_write import write_json_atomic
-from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.envs.mutapp import DEFAULTS, raw_env
 from stapp_sb3.envs.scenario import Layout, ScenarioSet, generate_scenarios
 from stapp_sb3.planners import optimal_total_distance
 from stapp_sb3.policy import Policy, flight_of
@@ -84,7 +84,9 @@ def summarize(records: Sequence[EpisodeRecord], optimal_distances: Sequence[floa
     }
 
 
-def scenario_env_config(scenario_set: ScenarioSet, sigma: float = 0.1, max_steps: int = 50) -> dict[str, Any]:
+def scenario_env_config(
+    scenario_set: ScenarioSet, sigma: float = DEFAULTS["sigma"], max_steps: int = DEFAULTS["max_steps"]
+) -> dict[str, Any]:
     """The env keyword arguments for a scenario set: its counts and radii (target velocities come with each layout)."""
     return {
         "n_uavs": scenario_set.n_uavs,

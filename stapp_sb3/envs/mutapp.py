@@ -74,6 +74,7 @@ for random spawning fail at `reset` with a message.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -461,3 +462,12 @@ class raw_env(ParallelEnv, EzPickle):
 
             close_figure(self._figure)
             self._figure = None
+
+
+# The constructor's defaults, the one statement of the env's defaults (what evaluation and recording fly when
+# nothing else is given); TrainConfig's env options agree with them (tests/test_defaults.py).
+DEFAULTS = {
+    name: parameter.default
+    for name, parameter in inspect.signature(raw_env.__init__).parameters.items()
+    if parameter.default is not inspect.Parameter.empty
+}

@@ -6,7 +6,6 @@ See ``topics.py`` for the time layout and ``docs/mcap.md`` for the file as a who
 from __future__ import annotations
 
 import functools
-import inspect
 import json
 import math
 import os
@@ -16,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from stapp_sb3.atomic_write import atomic_path
-from stapp_sb3.envs.mutapp import raw_env
+from stapp_sb3.envs.mutapp import DEFAULTS, raw_env
 from stapp_sb3.envs.rendering import UAV_COLOURS
 from stapp_sb3.envs.scenario import Layout, generate_scenarios, load_scenarios
 from stapp_sb3.evaluation import scenario_env_config
@@ -42,12 +41,10 @@ def _foxglove() -> Any:
 
 def full_env_config(env_config: dict[str, Any]) -> dict[str, Any]:
     """The env's keyword arguments with the constructor's defaults filled in for any left out."""
-    parameters = inspect.signature(raw_env.__init__).parameters.values()
-    defaults = {p.name: p.default for p in parameters if p.default is not inspect.Parameter.empty}
-    unknown = set(env_config) - set(defaults)
+    unknown = set(env_config) - set(DEFAULTS)
     if unknown:
         raise ValueError(f"metadata['env_config']: unknown env argument {min(unknown)!r}")
-    return {**defaults, **env_config}
+    return {**DEFAULTS, **env_config}
 
 
 def _check_metadata(metadata: dict[str, Any]) -> dict[str, Any]:
@@ -460,8 +457,8 @@ def record_scenarios(
     first: int | None = None,
     seed: int | None = 0,
     device: str = "cpu",
-    sigma: float = 0.1,
-    max_steps: int = 50,
+    sigma: float = DEFAULTS["sigma"],
+    max_steps: int = DEFAULTS["max_steps"],
     random_layouts: int | None = None,
     counts: dict[str, Any] | None = None,
 ) -> list[EpisodeRecord]:
