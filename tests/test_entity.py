@@ -110,6 +110,7 @@ def test_entity_policy_acts_in_a_foreign_env_s_bounds():
     assert actions.min() >= 0 and actions.max() <= 1
 
 
+@pytest.mark.slow
 def test_imitation_brings_the_student_to_the_teacher():
     th.manual_seed(0)
     actor = EntityActor(EntityLayout(3, 2, 2), 2)

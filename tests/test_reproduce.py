@@ -103,6 +103,7 @@ run_study("scaling", Path(sys.argv[1]), seeds=1, episodes=200, work_dir=Path(sys
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kill", [signal.SIGKILL, pytest.param(signal.SIGTERM, marks=pytest.mark.expensive)])
 def test_a_killed_run_is_claimed_again_and_resumed_from_its_checkpoint(tmp_path, kill):
     out, work = tmp_path / "out", tmp_path / "work"

@@ -562,6 +562,7 @@ def test_discounted_returns_are_the_rewards_discounted_from_the_layout():
     assert undiscounted["coverage r1"] == pytest.approx(records[0].r1.sum())
 
 
+@pytest.mark.slow
 def test_learning_curves_flies_each_final_model_and_late_checkpoints(tmp_path):
     """benchmarks/learning_curves.py: --early averages the first seconds of each run's evaluations,
     --final-episodes flies each run's final model on fresh layouts of its own env, --late-checkpoints K averages its K

@@ -381,6 +381,7 @@ def test_report_of_a_missing_study_is_a_clear_error(tmp_path, capsys):
     assert "no study 'nothing'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_multi_objective_study_gives_two_values_and_a_pareto_front(tmp_path):
     study = run_study(
         "multi", tiny_study_config(objective="multi", population_size=2), n_trials=2, log_dir=str(tmp_path)
@@ -391,6 +392,7 @@ def test_multi_objective_study_gives_two_values_and_a_pareto_front(tmp_path):
     assert "pareto_front.png" in written
 
 
+@pytest.mark.slow
 def test_two_workers_on_one_journal(tmp_path):
     study = run_study("pair", tiny_study_config(), n_trials=4, workers=2, log_dir=str(tmp_path))
     trials = exactly_four_complete(study)
@@ -486,6 +488,7 @@ def wait_for_training_trial(storage, name: str, process: subprocess.Popen, secon
     raise AssertionError(f"no trial started training within {seconds} s (worker exit code {process.poll()})")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["journal", "sqlite"])
 def test_sigkill_mid_trial_leaves_a_usable_study(tmp_path, backend):
     """Journal: the dead pid is found at the next start. SQLite (RDB): the heartbeat goes stale after 2 s."""
@@ -550,6 +553,7 @@ def training_trials(storage, name: str, process: subprocess.Popen, count: int, s
     raise AssertionError(f"{count} trials did not train together within {seconds} s (exit code {process.poll()})")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "victim", [1, pytest.param(0, marks=pytest.mark.expensive)], ids=["second_trial", "first_trial"]
 )  # ~20 s each on 2 free cores (spawned workers import torch; a third replaces the killed one)
