@@ -1,8 +1,8 @@
 """Decision time for all UAVs at one step through the public ``predict`` path, against peers in the same process.
 
 For N = 3, 5, 10: an untrained MATD3 of the default architecture (the time does not depend on the weights) on the
-env's own observations through ``MATD3.predict`` (numpy actor on the CPU) and through SB3's generic
-``BaseAlgorithm.predict`` (torch); the default MATD3 (assignment encoding) as ``stapp evaluate`` flies it
+env's own observations through ``MATD3.predict`` (SB3's predict, the actor in torch) and through the opt-in numpy
+actor (``stapp_sb3.maddpg.fast.NumpyActor``); the default MATD3 (assignment encoding) as ``stapp evaluate`` flies it
 (``ModelPolicy``: encode every UAV's observation, then ``MATD3.predict``), with the arrival hold after it, and the
 same behind the ``SafetyFilter``; a shipped policy's whole decision as ``stapp evaluate`` flies it; and the classical
 planner. The states are those of the shipped policy's own episodes on 10 generated layouts (the filter's cost
@@ -18,10 +18,10 @@ import statistics
 import time
 
 import numpy as np
-from stable_baselines3.common.base_class import BaseAlgorithm
 
 from stapp_sb3 import MATD3, make_vec_env, mutapp_v0
 from stapp_sb3.envs.scenario import generate_scenarios
+from stapp_sb3.maddpg.fast import NumpyActor
 from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.planners import ClassicalPlanner
 from stapp_sb3.policy import ModelPolicy, load_policy
@@ -70,7 +70,7 @@ class Predict:
 def main() -> None:
     print(f"{REPEATS} interleaved repeats over the states of 10 episodes, medians (us per step, all UAVs)")
     print(
-        "| N | MATD3.predict (spec) | SB3 BaseAlgorithm.predict (spec) | encoding + MATD3.predict |"
+        "| N | MATD3.predict (spec) | NumpyActor.predict (spec) | encoding + MATD3.predict |"
         " ... + arrival hold | ... + arrival hold + SafetyFilter | shipped policy, whole decision | classical planner |"
     )
     print("|---|---|---|---|---|---|---|---|")
@@ -85,10 +85,8 @@ def main() -> None:
         for layout in generate_scenarios(10, 1, n_uavs, n_uavs, n_threats, 0.0).layouts:
             run_episode(env, shipped, layout)
         policies = {
-            "fast": Predict(model.predict),
-            "sb3": Predict(
-                lambda obs, deterministic, m=model: BaseAlgorithm.predict(m, obs, deterministic=deterministic)
-            ),
+            "predict": Predict(model.predict),
+            "numpy": Predict(NumpyActor(model).predict),
             "encoded": ModelPolicy.for_env(encoded_model, "matd3", env, arrival_radius=0),
             "held": ModelPolicy.for_env(encoded_model, "matd3", env, arrival_radius=0.07),
             "shield": SafetyFilter.for_env(ModelPolicy.for_env(encoded_model, "matd3", env, arrival_radius=0.07), env),

@@ -1,11 +1,7 @@
-"""Two of the MATD3 update's fixed costs, each against what it replaced, in one process with interleaved repeats
-(medians), default MATD3 at 8 sub-envs, 2 x 128 networks, spec observations, torch on one thread (``stapp
-train``'s default):
-- fused Adam's kernels called directly (``stapp_sb3.maddpg.policies.optimizer_step``) against ``Adam.step()``:
-  the optimizer step alone on MATD3's critic and actor parameters, and whole MATD3 updates (``train(1, batch)``)
-  with each, at batch 256 and at batch 4 (where what does not scale with the batch is left);
-- a minibatch of 256 joint transitions gathered by ``JointReplayBuffer.sample`` (``np.take`` along the flattened
-  vector-step x sub-env axis) against indexing the buffer's two axes, as it did before 0.2.2.
+"""The minibatch gather of the MATD3 update against what it replaced, in one process with interleaved repeats
+(medians), default MATD3 at 8 sub-envs, 2 x 128 networks, spec observations, torch on one thread (``stapp train``'s
+default): a minibatch of 256 joint transitions gathered by ``JointReplayBuffer.sample`` (``np.take`` along the
+flattened vector-step x sub-env axis) against indexing the buffer's two axes, as it did before 0.2.2.
 
     python benchmarks/update_overhead.py              # N = 5
     python benchmarks/update_overhead.py --n-uavs 3
@@ -20,9 +16,6 @@ import numpy as np
 import torch as th
 from train_throughput import build, time_updates  # this folder is on sys.path when a script in it runs
 
-import stapp_sb3.maddpg.maddpg as maddpg_module
-from stapp_sb3.maddpg.policies import optimizer_step
-
 
 def per_call_us(call, n_calls: int) -> float:
     return 1e6 / time_updates(call, n_calls)
@@ -34,41 +27,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=11)
     args = parser.parse_args()
     th.set_num_threads(1)
-    model = build("matd3", args.n_uavs)  # train_throughput.py's MATD3, its buffer filled, every optimizer stepped
+    model = build("matd3", args.n_uavs)  # train_throughput.py's MATD3, its buffer filled
     print(f"torch {th.__version__}, 1 thread, N = {args.n_uavs}, {args.repeats} interleaved repeats, medians")
-    steps = {"Adam.step()": lambda optimizer: optimizer.step(), "optimizer_step": optimizer_step}
-    print("| what is timed | Adam.step() (us) | optimizer_step (us) | Adam.step() / optimizer_step |")
-    print("|---|---|---|---|")
-    for label, network in (("critic step", model.critic), ("actor step", model.actor)):
-        for parameter in network.parameters():
-            parameter.grad = th.randn_like(parameter) * 1e-6  # a tiny update: the weights stay what they were
-        times: dict[str, list[float]] = {name: [] for name in steps}
-        for _ in range(args.repeats):
-            for name, step in steps.items():
-                times[name].append(per_call_us(lambda step=step, optimizer=network.optimizer: step(optimizer), 200))
-        slow, fast = (statistics.median(times[name]) for name in steps)
-        print(
-            f"| {label} ({sum(p.numel() for p in network.parameters())} parameters) | {slow:.0f} | {fast:.0f}"
-            f" | {slow / fast:.2f}x |"
-        )
-    for batch in (256, 4):
-        times = {name: [] for name in steps}
-        for _ in range(args.repeats):
-            for name, step in steps.items():
-                maddpg_module.optimizer_step = step  # what MADDPG.train calls
-                times[name].append(per_call_us(lambda batch=batch: model.train(1, batch), 100))
-        maddpg_module.optimizer_step = optimizer_step
-        slow, fast = (statistics.median(times[name]) for name in steps)
-        print(f"| MATD3 update, batch {batch} | {slow:.0f} | {fast:.0f} | {slow / fast:.2f}x |")
-
     buffer = model.replay_buffer
     samplers = {"two-axis indexing": lambda: two_axis_sample(buffer, 256), "sample": lambda: buffer.sample(256)}
-    times = {name: [] for name in samplers}
+    times: dict[str, list[float]] = {name: [] for name in samplers}
     for _ in range(args.repeats):
         for name, sample in samplers.items():
             times[name].append(per_call_us(sample, 500))
     slow, fast = (statistics.median(times[name]) for name in samplers)
-    print()
     print("| what is timed | two-axis indexing (us) | JointReplayBuffer.sample (us) | ratio |")
     print("|---|---|---|---|")
     print(f"| a minibatch of 256 joint transitions | {slow:.0f} | {fast:.0f} | {slow / fast:.2f}x |")

@@ -15,7 +15,8 @@ from stable_baselines3.common.noise import NormalActionNoise
 from torch import nn
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env, mutapp_v0
-from stapp_sb3.maddpg.policies import FUSED_ADAM, NarrowBaddbmm, StackedMLP, optimizer_step
+from stapp_sb3.maddpg.fast import NumpyActor
+from stapp_sb3.maddpg.policies import FUSED_ADAM, StackedMLP
 
 ALGORITHMS = [MADDPG, MATD3, TD3, DDPG]
 SMALL = dict(learning_starts=60, batch_size=16, buffer_size=2_000, policy_kwargs={"net_arch": [16, 16]}, seed=0)
@@ -298,6 +299,43 @@ def test_numpy_predict_equals_the_torch_actor(share_actor, agent_index):
         model.learn(200)
 
 
+@pytest.mark.parametrize(("share_actor", "agent_index"), [(True, True), (True, False), (False, True)])
+def test_numpy_actor_predicts_what_predict_does(share_actor, agent_index):
+    env = small_env()
+    kwargs = dict(SMALL, policy_kwargs={"net_arch": [16, 16], "actor_agent_index": agent_index})
+    model = MATD3("MlpPolicy", env, share_actor=share_actor, **kwargs)
+    numpy_actor = NumpyActor(model)
+    observations = env.reset()
+    for _ in range(2):  # before and after the weights change in place
+        actions, state = numpy_actor.predict(observations)
+        assert actions.dtype == np.float32 and state is None
+        np.testing.assert_allclose(actions, model.predict(observations, deterministic=True)[0], atol=1e-6)
+        model.learn(200)
+    state = {key: value + 0.1 for key, value in model.policy.state_dict().items()}
+    model.policy.load_state_dict(state, assign=True)  # new parameter tensors: the views follow
+    np.testing.assert_allclose(numpy_actor.predict(observations)[0], model.predict(observations)[0], atol=1e-6)
+    with pytest.raises(ValueError, match="rows of size 25, but the model reads observations of size 18"):
+        numpy_actor.predict(np.zeros((3, 25), np.float32))
+    if not model.policy.any_number_of_agents:
+        with pytest.raises(ValueError, match="multiple of n_agents"):
+            numpy_actor.predict(observations[:4])
+
+
+def test_numpy_actor_acts_in_the_envs_bounds_and_refuses_what_it_cannot_run():
+    env = unit_box_env()
+    model = MATD3("MlpPolicy", env, **SMALL)
+    observations = env.reset()
+    actions = NumpyActor(model).predict(observations)[0]
+    np.testing.assert_allclose(actions, model.predict(observations)[0], atol=1e-6)
+    assert actions.min() >= 0 and actions.max() <= 1
+    entity = MATD3("EntityPolicy", small_env(), **dict(SMALL, policy_kwargs={}))
+    with pytest.raises(ValueError, match="needs an MlpPolicy's MultiAgentActor"):
+        NumpyActor(entity)
+    gelu = MATD3("MlpPolicy", small_env(), **dict(SMALL, policy_kwargs={"net_arch": [8], "activation_fn": nn.GELU}))
+    with pytest.raises(ValueError, match="activation GELU is not ReLU or Tanh"):
+        NumpyActor(gelu)
+
+
 def test_learn_runs_numpys_blas_on_one_thread_and_restores_it():
     from stable_baselines3.common.callbacks import BaseCallback
     from threadpoolctl import ThreadpoolController
@@ -339,93 +377,6 @@ def test_adam_runs_fused_by_default_and_plain_when_asked():
     fused.learn(100)
 
 
-@pytest.mark.skipif(not FUSED_ADAM, reason="fused Adam on the CPU needs torch >= 2.4")
-@pytest.mark.parametrize(
-    ("adam_kwargs", "calls_kernels"), [({}, True), ({"weight_decay": 0.1}, False), ({"amsgrad": True}, False)]
-)
-def test_optimizer_step_makes_adams_update(adam_kwargs, calls_kernels):
-    th.manual_seed(0)
-    direct = th.nn.Sequential(th.nn.Linear(5, 7), th.nn.ReLU(), th.nn.Linear(7, 2))
-    wrapped = copy.deepcopy(direct)
-    direct_adam, wrapped_adam = (
-        th.optim.Adam(net.parameters(), lr=1e-2, fused=True, **adam_kwargs) for net in (direct, wrapped)
-    )
-    inputs = th.randn(32, 5)
-    step_calls = []
-    adam_step = direct_adam.step
-    for step in range(4):
-        if step == 1:  # the state is made: count the calls of step() from here on
-            direct_adam.step = lambda: step_calls.append(1) or adam_step()
-        if step == 2:  # a learning-rate schedule writes the groups' lr between steps
-            for optimizer in (direct_adam, wrapped_adam):
-                optimizer.param_groups[0]["lr"] = 3e-3
-        for net, optimizer in ((direct, direct_adam), (wrapped, wrapped_adam)):
-            optimizer.zero_grad()
-            net(inputs).square().mean().backward()
-        optimizer_step(direct_adam)
-        wrapped_adam.step()
-        for mine, theirs in zip(direct.parameters(), wrapped.parameters()):
-            assert th.equal(mine, theirs)
-    for mine, theirs in zip(direct_adam.state.values(), wrapped_adam.state.values()):
-        assert all(th.equal(mine[key], theirs[key]) for key in theirs)
-    assert len(step_calls) == (0 if calls_kernels else 3)
-
-
-def test_optimizer_step_runs_the_optimizers_hooks():
-    net = th.nn.Linear(3, 1)
-    optimizer = th.optim.Adam(net.parameters(), fused=FUSED_ADAM or None)
-    seen = []
-    optimizer.register_step_post_hook(lambda *_: seen.append(True))
-    for _ in range(3):
-        optimizer.zero_grad()
-        net(th.ones(4, 3)).sum().backward()
-        optimizer_step(optimizer)
-    assert seen == [True, True, True]
-
-
-@pytest.mark.parametrize(
-    ("members", "fan_in", "fan_out", "shared_inputs"), [(1, 6, 2, False), (2, 5, 4, True), (3, 4, 15, False)]
-)
-def test_narrow_baddbmm_is_baddbmm_with_the_same_gradients(members, fan_in, fan_out, shared_inputs):
-    generator = th.Generator().manual_seed(0)
-
-    def draw(*shape):
-        return th.randn(*shape, dtype=th.float64, generator=generator, requires_grad=True)
-
-    bias, weight = draw(members, 1, fan_out), draw(members, fan_in, fan_out)
-    source = draw(1 if shared_inputs else members, 7, fan_in)
-    inputs = source.expand(members, -1, -1)  # the critics' layout: one input batch for every member
-    assert th.autograd.gradcheck(
-        lambda b, x, w: NarrowBaddbmm.apply(b, x.expand(members, -1, -1), w), (bias, source, weight)
-    )
-    upstream = th.randn(members, 7, fan_out, dtype=th.float64, generator=generator)
-    expected = th.baddbmm(bias, inputs, weight)
-    expected_grads = th.autograd.grad(expected, (bias, source, weight), upstream)
-    got = NarrowBaddbmm.apply(bias, inputs, weight)
-    th.testing.assert_close(got, expected)
-    for got_grad, expected_grad in zip(th.autograd.grad(got, (bias, source, weight), upstream), expected_grads):
-        th.testing.assert_close(got_grad, expected_grad)
-
-
-def test_stacked_mlp_sends_only_narrow_layers_through_narrow_baddbmm():
-    net = StackedMLP(2, 9, [16, 12], 5, nn.ReLU, False)
-    assert net.narrow == (False, True, True)  # fan_out 16 stays with baddbmm; 12 and 5 go through NarrowBaddbmm
-    inputs = th.randn(2, 11, 9)
-    outputs = net(inputs)
-    assert type(outputs.grad_fn).__name__ == "NarrowBaddbmmBackward"  # the output layer's node
-    with th.no_grad():  # the targets' passes: the same product without the Function
-        th.testing.assert_close(net(inputs), outputs.detach())
-    outputs.sum().backward()
-    grads = [parameter.grad.clone() for parameter in net.parameters()]
-    net.zero_grad()
-    net.narrow = (False, False, False)
-    assert type(net(inputs).grad_fn).__name__ == "BaddbmmBackward0"
-    th.testing.assert_close(net(inputs), outputs)
-    net(inputs).sum().backward()
-    for parameter, grad in zip(net.parameters(), grads):
-        th.testing.assert_close(parameter.grad, grad)
-
-
 def test_joint_samples_keep_each_step_and_sub_env_together():
     model = MADDPG("MlpPolicy", small_env(n_envs=3), **dict(SMALL, learning_starts=10_000)).learn(9 * 5)
     buffer = model.replay_buffer
@@ -442,22 +393,6 @@ def test_joint_samples_keep_each_step_and_sub_env_together():
     np.testing.assert_array_equal(samples.rewards.numpy(), buffer.rewards[steps, subs])
     expected_dones = buffer.dones[steps, subs] * (1 - buffer.timeouts[steps, subs])
     np.testing.assert_array_equal(samples.dones.numpy(), expected_dones[:, None])
-
-
-def test_row_noise_draws_what_sb3s_vectorized_noise_draws():
-    from stable_baselines3.common.noise import VectorizedActionNoise
-
-    from stapp_sb3.maddpg.maddpg import RowsNormalActionNoise
-
-    base = NormalActionNoise(np.zeros(2), 0.2 * np.ones(2))
-    np.random.seed(3)
-    expected = [VectorizedActionNoise(base, 6)() for _ in range(3)]
-    np.random.seed(3)
-    rows = RowsNormalActionNoise(base, 6)
-    for step in expected:
-        np.testing.assert_array_equal(rows(), step)
-    model = MATD3("MlpPolicy", small_env(), action_noise=base, **SMALL).learn(100)
-    assert isinstance(model.action_noise, RowsNormalActionNoise)
 
 
 @pytest.mark.parametrize("net_arch", [[], [0], [64, -1]])

@@ -263,10 +263,6 @@ class EntityActor(nn.Module):
         actions = (local[:, None] @ frame)[:, 0]  # back to the world's axes
         return actions / actions.norm(dim=-1, keepdim=True).clamp_min(1.0), log_alpha  # in the unit disc
 
-    def forward_numpy(self, observations: Any) -> None:
-        """No numpy twin: ``predict`` takes the torch path."""
-        return None
-
 
 class EntityPolicy(MADDPGPolicy):
     """MADDPG/MATD3's policy with an :class:`EntityActor` (one actor for all agents, any counts); the critics are

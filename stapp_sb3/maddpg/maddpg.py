@@ -8,12 +8,11 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.noise import ActionNoise, NormalActionNoise, VectorizedActionNoise
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
 from threadpoolctl import ThreadpoolController
 from torch.nn import functional as F
 
@@ -25,7 +24,6 @@ from stapp_sb3.maddpg.policies import (
     MlpPolicy,
     MultiAgentActor,
     clip_grad_norm_per_member,
-    optimizer_step,
 )
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
@@ -223,7 +221,6 @@ class MADDPG(OffPolicyAlgorithm):
         self.actor_target = self.policy.actor_target
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
-        # Parameter lists of the update, built once: iterating modules is Python work on every gradient step
         self._actor_parameters: list[th.Tensor] = list(self.actor.parameters())
         self._critic_parameters: list[th.Tensor] = list(self.critic.parameters())
         self._target_parameters: list[th.Tensor] = [*self.critic_target.parameters(), *self.actor_target.parameters()]
@@ -263,26 +260,23 @@ class MADDPG(OffPolicyAlgorithm):
             # Eq. 3 for every agent i, critic and head: mean over the batch, summed over the rest.
             critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="sum") / batch_size
             critic_losses.append(critic_loss.item())
-            for parameter in self._critic_parameters:  # zero_grad(set_to_none=True) without the optimizer's wrapper
-                parameter.grad = None
+            self.critic.optimizer.zero_grad()
             critic_loss.backward()
             if self.max_grad_norm is not None:
                 clip_grad_norm_per_member(self._critic_parameters, self.max_grad_norm)
-            optimizer_step(self.critic.optimizer)
+            self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
                 # Mean over the batch of the Q-values ascended, summed over agents
                 actor_loss = self.policy_objective(replay.observations, replay.actions).sum() / -batch_size
                 actor_losses.append(actor_loss.item())
-                for parameter in self._actor_parameters:
-                    parameter.grad = None
+                self.actor.optimizer.zero_grad()
                 actor_loss.backward(inputs=self._actor_parameters)  # no gradients for the critic here
                 if self.max_grad_norm is not None:
                     clip_grad_norm_per_member(self._actor_parameters, self.max_grad_norm)
-                optimizer_step(self.actor.optimizer)
-                # Polyak: theta' <- (1 - tau) theta' + tau theta, every parameter in one call (a lerp towards theta)
-                with th.no_grad():
-                    th._foreach_lerp_(self._target_parameters, self._online_parameters, self.tau)
+                self.actor.optimizer.step()
+                # theta' <- (1 - tau) theta' + tau theta
+                polyak_update(self._online_parameters, self._target_parameters, self.tau)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if actor_losses:
@@ -314,10 +308,20 @@ class MADDPG(OffPolicyAlgorithm):
             rows = np.stack([observation[agent] for agent in agents])
             actions, state = self.predict(rows, state, episode_start, deterministic)
             return dict(zip(agents, actions)), state  # type: ignore[arg-type]
-        fast = self.policy.predict_rows(np.asarray(observation))
-        if fast is not None:  # in [-1, 1]: as SB3's BasePolicy.predict, rescaled to the env's bounds
-            return (self.policy.unscale_action(fast) if self._rescale_actions else fast), state
-        return super().predict(observation, state, episode_start, deterministic)
+        return super().predict(self.check_rows(observation), state, episode_start, deterministic)
+
+    def check_rows(self, observation: np.ndarray) -> np.ndarray:
+        """``observation`` as VecEnv rows (rows, obs_dim), or a ValueError that says what the model reads."""
+        rows = np.asarray(observation)
+        obs_dim = int(np.prod(self.observation_space.shape or ()))  # type: ignore[union-attr]
+        if rows.ndim != 2:
+            raise ValueError(f"observation: expected rows (rows, obs_dim), got shape {rows.shape}")
+        if rows.shape[1] != obs_dim:
+            raise ValueError(
+                f"observation: rows of size {rows.shape[1]}, but the model reads observations of size {obs_dim} "
+                "(is it trained on an observation encoding?)"
+            )
+        return rows
 
     def learn(
         self: SelfMADDPG,
@@ -328,10 +332,9 @@ class MADDPG(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMADDPG:
-        # numpy's OpenBLAS (or BLIS) on one thread while learning: the rollouts' actor runs in numpy
-        # (``predict_rows``), matmuls too small to gain from threads, between torch's updates, and with torch on 2
-        # threads OpenBLAS's threads spinning beside torch's OpenMP ones made ``learn`` about 4x slower at N = 5
-        # (336 against 1320 env-steps/s, ``docs/benchmarks.md``). MKL is left alone: torch may share it.
+        # numpy's OpenBLAS (or BLIS) on one thread while learning: its threads, started by numpy matmuls between
+        # torch's operations (an env's or a callback's), would spin beside torch's OpenMP threads and slow both.
+        # MKL is left alone: torch may share it.
         with ThreadpoolController().select(internal_api=["openblas", "blis"]).limit(limits=1):
             return super().learn(
                 total_timesteps=total_timesteps,
@@ -342,11 +345,6 @@ class MADDPG(OffPolicyAlgorithm):
                 progress_bar=progress_bar,
             )
 
-    def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, BaseCallback]:
-        if type(self.action_noise) is NormalActionNoise and self.env is not None and self.env.num_envs > 1:
-            self.action_noise = RowsNormalActionNoise(self.action_noise, self.env.num_envs)
-        return super()._setup_learn(*args, **kwargs)
-
     def _excluded_save_params(self) -> list[str]:
         networks = ["actor", "critic", "actor_target", "critic_target"]
         parameter_lists = ["_actor_parameters", "_critic_parameters", "_target_parameters", "_online_parameters"]
@@ -354,17 +352,6 @@ class MADDPG(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
-
-
-class RowsNormalActionNoise(VectorizedActionNoise):
-    """SB3's ``VectorizedActionNoise`` of one ``NormalActionNoise``, drawn for all rows in one call: the same
-    numbers (numpy's global generator draws them in row order either way), one call a step instead of one per row
-    (40 at N = 5 with 8 sub-envs, 5% of ``learn``'s time)."""
-
-    def __call__(self) -> np.ndarray:
-        base = self.base_noise
-        size = (self.n_envs, *np.shape(base._mu))  # type: ignore[attr-defined]
-        return np.random.normal(base._mu, base._sigma, size=size).astype(base._dtype)  # type: ignore[attr-defined]
 
 
 class MATD3(MADDPG):

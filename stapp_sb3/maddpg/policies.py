@@ -18,62 +18,9 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
-from torch.optim import optimizer as th_optimizer
 
-# Adam's fused kernels run on the CPU from torch 2.4 on (CUDA before that).
+# Adam's fused kernels (one kernel per parameter tensor) run on the CPU from torch 2.4 on, on CUDA before.
 FUSED_ADAM = tuple(int(part) for part in th.__version__.split(".")[:2]) >= (2, 4)
-
-
-def optimizer_step(optimizer: th.optim.Optimizer) -> None:
-    """``optimizer.step()``. For a fused Adam on its defaults (one group, float lr, no weight decay, amsgrad, grad
-    scaler or hooks; its state made by a first ``step``) it calls the two kernels that ``step`` ends in, the same
-    update: for networks of this size the wrapper around them (grouping tensors by device, building lists, hooks)
-    costs more than the kernels (``docs/benchmarks.md``)."""
-    groups = optimizer.param_groups
-    group = groups[0]
-    if (
-        type(optimizer) is not th.optim.Adam
-        or len(groups) != 1
-        or not group["fused"]
-        or group["amsgrad"]
-        or group["maximize"]
-        or group["weight_decay"]
-        or group["capturable"]
-        or group["differentiable"]
-        or group.get("decoupled_weight_decay", False)
-        or isinstance(group["lr"], th.Tensor)
-        or getattr(optimizer, "grad_scale", None) is not None  # set by a GradScaler
-        or optimizer._optimizer_step_pre_hooks
-        or optimizer._optimizer_step_post_hooks
-        or th_optimizer._global_optimizer_pre_hooks
-        or th_optimizer._global_optimizer_post_hooks
-    ):
-        optimizer.step()
-        return
-    params = group["params"]
-    if any(parameter.grad is None or parameter not in optimizer.state for parameter in params):
-        optimizer.step()  # the first step makes the state; a parameter without a gradient is skipped there
-        return
-    states = [optimizer.state[parameter] for parameter in params]
-    steps = [state["step"] for state in states]
-    beta1, beta2 = group["betas"]
-    with th.no_grad():  # as step() runs them: in-place updates of leaves that require grad
-        th._foreach_add_(steps, 1)
-        th._fused_adam_(
-            params,
-            [parameter.grad for parameter in params],
-            [state["exp_avg"] for state in states],
-            [state["exp_avg_sq"] for state in states],
-            [],
-            steps,
-            amsgrad=False,
-            lr=group["lr"],
-            beta1=beta1,
-            beta2=beta2,
-            weight_decay=0.0,
-            eps=group["eps"],
-            maximize=False,
-        )
 
 
 def clip_grad_norm_per_member(parameters: list[th.Tensor], max_norm: float) -> None:
@@ -86,37 +33,6 @@ def clip_grad_norm_per_member(parameters: list[th.Tensor], max_norm: float) -> N
     scale = (max_norm / (norms + 1e-6)).clamp_(max=1.0)
     for grad in grads:
         grad.mul_(scale.view(-1, *[1] * (grad.dim() - 1)))
-
-
-class NarrowBaddbmm(th.autograd.Function):
-    """``th.baddbmm(bias, inputs, weight)`` for a weight (members, fan_in, fan_out) with a few output columns,
-    through the matmuls that stay fast there. With 2-15 columns, MKL's kernels for ``inputs @ weight`` and for
-    autograd's weight gradient ``inputs^T @ grad`` (an output of fan_in x fan_out) are slow on this machine (AMD
-    EPYC, torch 2.13's MKL) where the same products with the narrow side first are not: the forward reads the
-    weight transposed in memory, the backward computes ``(grad^T @ inputs)^T``. The actors' output layer at N = 5
-    runs forward and backward 2.42x faster so (``benchmarks/narrow_layers.py``, ``docs/benchmarks.md``). Same maths;
-    the sums run in another order, so results agree to float rounding. Shapes: bias (members, 1, fan_out), inputs
-    (members, batch, fan_in) -> (members, batch, fan_out)."""
-
-    @staticmethod
-    def forward(ctx: Any, bias: th.Tensor, inputs: th.Tensor, weight: th.Tensor) -> th.Tensor:
-        ctx.save_for_backward(inputs, weight)
-        return NarrowBaddbmm.product(bias, inputs, weight)
-
-    @staticmethod
-    def product(bias: th.Tensor, inputs: th.Tensor, weight: th.Tensor) -> th.Tensor:
-        """The forward alone, for passes without autograd (the targets'): the Function's own call costs more than
-        the layer at small batches."""
-        return th.baddbmm(bias, inputs, weight.transpose(1, 2).contiguous().transpose(1, 2))
-
-    @staticmethod
-    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor | None, ...]:
-        inputs, weight = ctx.saved_tensors
-        needs_bias, needs_inputs, needs_weight = ctx.needs_input_grad
-        grad_bias = grad.sum(1, keepdim=True) if needs_bias else None
-        grad_inputs = th.bmm(grad, weight.transpose(1, 2)) if needs_inputs else None
-        grad_weight = th.bmm(grad.transpose(1, 2), inputs).transpose(1, 2).contiguous() if needs_weight else None
-        return grad_bias, grad_inputs, grad_weight
 
 
 class StackedMLP(nn.Module):
@@ -141,11 +57,6 @@ class StackedMLP(nn.Module):
             self.biases.append(nn.Parameter(th.empty(n_members, 1, fan_out).uniform_(-bound, bound)))
         self.activation = activation_fn()
         self.squash_output = squash_output
-        # (weight, bias) per layer as a plain tuple: indexing a ParameterList is Python work on every layer call.
-        # The Parameter objects stay the same through optimizers, polyak, load_state_dict and .to() (not through
-        # load_state_dict(assign=True), which this package does not use).
-        self.layers = tuple(zip(self.weights, self.biases))
-        self.narrow = tuple(1 < fan_out < 16 for fan_out in sizes[1:])  # layers that go through NarrowBaddbmm
 
     def forward(
         self, inputs: th.Tensor, members: slice = slice(None), start: int = 0, stop: int | None = None
@@ -153,29 +64,16 @@ class StackedMLP(nn.Module):
         """Run ``members`` through layers ``start`` up to ``stop`` (None: the output layer). Hidden layers' outputs
         are activated: ``start=1`` takes first-layer outputs, ``stop=-1`` gives the last hidden layer's."""
         hidden = inputs
-        every = members == slice(None)  # the parameters themselves: a slice of all of them costs a backward copy
-        last = len(self.layers) - 1
+        every = members == slice(None)  # the parameters themselves: a slice of all of them adds a backward copy
+        last = len(self.weights) - 1
         for layer in range(last + 1)[start:stop]:
-            weight, bias = self.layers[layer]
+            weight, bias = self.weights[layer], self.biases[layer]
             if not every:
                 bias, weight = bias[members], weight[members]
-            # (members, batch, fan_in) @ (members, fan_in, fan_out)
-            if not self.narrow[layer]:
-                hidden = th.baddbmm(bias, hidden, weight)
-            elif th.is_grad_enabled():
-                hidden = NarrowBaddbmm.apply(bias, hidden, weight)
-            else:
-                hidden = NarrowBaddbmm.product(bias, hidden, weight)
+            hidden = th.baddbmm(bias, hidden, weight)  # (members, batch, fan_in) @ (members, fan_in, fan_out)
             if layer < last:
-                hidden = self.activate(hidden)
+                hidden = self.activation(hidden)
         return th.tanh(hidden) if self.squash_output and stop is None else hidden
-
-    def activate(self, hidden: th.Tensor) -> th.Tensor:
-        """The activation, in place for ReLU (``hidden`` must be a fresh result that no backward pass needs)."""
-        return th.relu_(hidden) if isinstance(self.activation, nn.ReLU) else self.activation(hidden)
-
-
-_NUMPY_ACTIVATIONS = {nn.ReLU: lambda x: np.maximum(x, 0.0, out=x), nn.Tanh: lambda x: np.tanh(x, out=x)}
 
 
 class MultiAgentActor(nn.Module):
@@ -199,7 +97,6 @@ class MultiAgentActor(nn.Module):
         self.indexed = shared and agent_index  # the shared actor's input carries the one-hot agent index
         in_dim = obs_dim + (n_agents if self.indexed else 0)
         self.net = StackedMLP(1 if shared else n_agents, in_dim, net_arch, action_dim, activation_fn, True)
-        self._numpy_views: tuple[int, list[tuple[np.ndarray, np.ndarray]]] | None = None
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         batch, obs_dim = observations.shape[0], observations.shape[-1]
@@ -207,48 +104,11 @@ class MultiAgentActor(nn.Module):
             return self.net(observations.reshape(1, -1, obs_dim)).reshape(*observations.shape[:-1], -1)
         if self.shared:
             # The one-hot input adds row i of the first layer's index block: o_i @ W[:obs] + (W[obs:][i] + b).
-            weight, bias = (parameter[0] for parameter in self.net.layers[0])
-            hidden = th.matmul(observations, weight[:obs_dim]).add_(weight[obs_dim:] + bias)  # (batch, n_agents, H)
-            hidden = self.net.activate(hidden).reshape(1, batch * self.n_agents, -1)  # in place before the view
+            weight, bias = self.net.weights[0][0], self.net.biases[0][0]
+            hidden = th.matmul(observations, weight[:obs_dim]) + (weight[obs_dim:] + bias)  # (batch, n_agents, H)
+            hidden = self.net.activation(hidden).reshape(1, batch * self.n_agents, -1)
             return self.net(hidden, start=1).reshape(batch, self.n_agents, -1)
         return self.net(observations.transpose(0, 1)).transpose(0, 1)  # (agents, batch, .) per member
-
-    def forward_numpy(self, observations: np.ndarray) -> np.ndarray | None:
-        """``forward`` in numpy on the parameters' own memory (CPU only; None where it does not apply).
-
-        Deciding for a handful of agents is a few tiny matmuls, where torch's per-operation overhead dominates;
-        this path is what ``predict`` uses on the CPU. (batch, n_agents, obs_dim) -> (batch, n_agents, action_dim).
-        """
-        activation = _NUMPY_ACTIVATIONS.get(type(self.net.activation))
-        first_weight = self.net.weights[0]
-        if activation is None or first_weight.device.type != "cpu":
-            return None
-        if self._numpy_views is None or self._numpy_views[0] != first_weight.data_ptr():
-            # Views share the parameters' storage: in-place updates (optimizers, polyak, load) show through.
-            views = [(w.detach().numpy(), b.detach().numpy()) for w, b in zip(self.net.weights, self.net.biases)]
-            self._numpy_views = (first_weight.data_ptr(), views)
-        views = self._numpy_views[1]
-        batch, obs_dim = observations.shape[0], observations.shape[-1]
-        if self.shared and not self.indexed:
-            weight, bias = views[0]
-            hidden = observations.reshape(1, -1, obs_dim) @ weight + bias
-        elif self.shared:
-            # The one-hot input adds row i of the first layer's index block: (batch * n, obs) @ W[:obs] + b_i
-            weight, bias = views[0]
-            agent_bias = weight[0, obs_dim:] + bias[0]  # (n_agents, hidden)
-            hidden = (observations @ weight[0, :obs_dim] + agent_bias).reshape(1, batch * self.n_agents, -1)
-        else:
-            weight, bias = views[0]
-            hidden = np.matmul(observations.transpose(1, 0, 2), weight) + bias  # (agents, batch, hidden)
-        last = len(views) - 1
-        activation(hidden)
-        for layer in range(1, last + 1):
-            weight, bias = views[layer]
-            hidden = np.matmul(hidden, weight) + bias
-            hidden = activation(hidden) if layer < last else np.tanh(hidden, out=hidden)
-        if self.shared:
-            return hidden.reshape(*observations.shape[:-1], -1)
-        return hidden.transpose(1, 0, 2)
 
 
 class CriticHeads(nn.Module):
@@ -347,7 +207,7 @@ class CentralizedCritic(CriticHeads):
         """
         batch, n = observations.shape[0], self.n_agents
         members = slice(0, 1) if self.shared else slice(0, n)  # the first critic of each agent
-        weight, bias = (parameter[members] for parameter in self.net.layers[0])  # (M, in, H), (M, 1, H)
+        weight, bias = self.net.weights[0][members], self.net.biases[0][members]  # (M, in, H), (M, 1, H)
         inputs = th.cat([observations.reshape(batch, -1), stored_actions.reshape(batch, -1)], dim=-1)
         base = th.baddbmm(bias, inputs.expand(weight.shape[0], -1, -1), weight)  # (M, batch, H)
         action_dim = stored_actions.shape[-1]
@@ -356,19 +216,19 @@ class CentralizedCritic(CriticHeads):
         variants_first = change.transpose(0, 1)  # (N, batch, action_dim)
         if self.shared:
             # Variant i of every sample, variants first so that no layout copy is needed: (i, batch, H)
-            hidden = self.net.activate(th.baddbmm(base, variants_first, action_rows[0]))
+            hidden = self.net.activation(th.baddbmm(base, variants_first, action_rows[0]))
             # The trunk's hidden layers on all variants in one pass: (1, i * batch, H) -> (i, batch, H)
             hidden = self.net(hidden.reshape(1, n * batch, -1), members, start=1, stop=-1).reshape(n, batch, -1)
             # Only Q_i of variant i is used. The output layer is linear, so Q_i's weights are its heads' combined:
             # (H, N * heads) -> (H, N); then (i, batch, H) @ (i, H, 1) + b_i -> (batch, N)
-            head_weights, head_biases = (parameter[0] for parameter in self.net.layers[-1])
+            head_weights, head_biases = self.net.weights[-1][0], self.net.biases[-1][0]
             q_weights = self.combine(head_weights.reshape(-1, n, self.n_heads))  # (H, N)
             q_biases = self.combine(head_biases.reshape(n, self.n_heads))  # (N,)
             q_own = th.baddbmm(q_biases.reshape(n, 1, 1), hidden, q_weights.t().unsqueeze(-1))
             return q_own[..., 0].t()
         # Member i is agent i's critic and sees only its own variant: (N, batch, H)
         own_rows = action_rows[th.arange(n), th.arange(n)]  # (N, action_dim, H)
-        hidden = self.net.activate(th.baddbmm(base, variants_first, own_rows))
+        hidden = self.net.activation(th.baddbmm(base, variants_first, own_rows))
         return self.combine(self.net(hidden, members, start=1)).transpose(0, 1)  # (N, batch, heads) -> (batch, N)
 
 
@@ -526,22 +386,6 @@ class MADDPGPolicy(BasePolicy):
         rows = observation.shape[0]  # type: ignore[union-attr]
         group = self._agents_per_group(rows)
         return self.actor(observation.reshape(rows // group, group, -1)).reshape(rows, -1)  # type: ignore[union-attr]
-
-    def predict_rows(self, observations: np.ndarray) -> np.ndarray | None:
-        """Actions for VecEnv rows (rows, obs_dim) through the numpy actor; None where that path does not apply."""
-        rows = observations.shape[0]
-        if observations.ndim != 2:
-            raise ValueError(f"observation: expected rows (rows, obs_dim), got shape {observations.shape}")
-        group = self._agents_per_group(rows)
-        obs_dim = int(np.prod(self.observation_space.shape or ()))
-        if observations.shape[1] != obs_dim:
-            raise ValueError(
-                f"observation: rows of size {observations.shape[1]}, but the model reads observations of size "
-                f"{obs_dim} (is it trained on an observation encoding?)"
-            )
-        joint = np.ascontiguousarray(observations, dtype=np.float32).reshape(rows // group, group, -1)
-        actions = self.actor.forward_numpy(joint)
-        return None if actions is None else actions.reshape(rows, -1)
 
     def set_training_mode(self, mode: bool) -> None:
         self.actor.train(mode)
