@@ -34,11 +34,9 @@ dominate the time, and only the loop's per-module overhead takes the ratio above
 
 ``--paired P`` prints only a focused comparison instead: env-steps/s of ``learn`` of the default MATD3 over SB3's
 TD3 on the same VecEnv, in P interleaved pairs of blocks (each pair two blocks of 100 vector steps timed back to
-back, which goes first alternating), median and range of the P ratios. ``--speed-ups`` adds, against the same MATD3,
-MATD3 with each speed-up that the algorithm carried before it ran the plain torch path (their code is in this
-script: ``SPEED_UPS``), and all of them together.
+back, which goes first alternating), median and range of the P ratios.
 
-    OMP_NUM_THREADS=1 python benchmarks/train_throughput.py --n-uavs 5 --paired 15 --speed-ups
+    OMP_NUM_THREADS=1 python benchmarks/train_throughput.py --n-uavs 5 --paired 15
 
 ``--profile`` prints where ``learn``'s time goes for TD3 and MATD3 (cProfile, ms per vector step, medians of
 ``--repeats`` interleaved runs): env stepping, the actions, the buffer, and the update's parts.
@@ -51,22 +49,18 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-import types
 
 import numpy as np
 import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
-from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.noise import NormalActionNoise
 from torch import nn
 from torch.nn import functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
 from stapp_sb3 import MADDPG, MATD3, make_vec_env
-from stapp_sb3.maddpg import maddpg as maddpg_module
-from stapp_sb3.maddpg.fast import NumpyActor
-from stapp_sb3.maddpg.policies import FUSED_ADAM, StackedMLP
+from stapp_sb3.maddpg.policies import FUSED_ADAM
 
 N_ENVS, BATCH, HIDDEN = 8, 256, [128, 128]
 
@@ -206,167 +200,7 @@ def build(name: str, n_uavs: int, critic_hidden: list[int] = HIDDEN, **policy_kw
     return model
 
 
-# The speed-ups MADDPG/MATD3 carried before the plain torch path (revision d0ba918), each applied to a built model.
-
-
-def direct_fused_adam(model) -> None:
-    """``Adam.step()`` as the two kernels it ends in (``torch._foreach_add_``, ``torch._fused_adam_``)."""
-    for optimizer in (model.actor.optimizer, model.critic.optimizer):
-
-        def step(optimizer=optimizer) -> None:
-            group = optimizer.param_groups[0]
-            params = group["params"]
-            states = [optimizer.state[parameter] for parameter in params]
-            steps = [state["step"] for state in states]
-            beta1, beta2 = group["betas"]
-            with th.no_grad():
-                th._foreach_add_(steps, 1)
-                th._fused_adam_(
-                    params,
-                    [parameter.grad for parameter in params],
-                    [state["exp_avg"] for state in states],
-                    [state["exp_avg_sq"] for state in states],
-                    [],
-                    steps,
-                    amsgrad=False,
-                    lr=group["lr"],
-                    beta1=beta1,
-                    beta2=beta2,
-                    weight_decay=0.0,
-                    eps=group["eps"],
-                    maximize=False,
-                )
-
-        object.__setattr__(optimizer, "step", step)
-
-
-def grads_reset_by_hand(model) -> None:
-    """``zero_grad()`` as ``parameter.grad = None`` for each parameter, without the optimizer's wrapper."""
-    for optimizer in (model.actor.optimizer, model.critic.optimizer):
-
-        def zero_grad(optimizer=optimizer) -> None:
-            for parameter in optimizer.param_groups[0]["params"]:
-                parameter.grad = None
-
-        object.__setattr__(optimizer, "zero_grad", zero_grad)
-
-
-def foreach_lerp(online, target, tau) -> None:
-    with th.no_grad():
-        th._foreach_lerp_(target, online, tau)
-
-
-class NarrowBaddbmm(th.autograd.Function):
-    """``th.baddbmm(bias, inputs, weight)`` with the weight read transposed and the weight gradient computed as
-    ``(grad^T @ inputs)^T``: the narrow side of the product first."""
-
-    @staticmethod
-    def forward(ctx, bias, inputs, weight):
-        ctx.save_for_backward(inputs, weight)
-        return NarrowBaddbmm.product(bias, inputs, weight)
-
-    @staticmethod
-    def product(bias, inputs, weight):
-        return th.baddbmm(bias, inputs, weight.transpose(1, 2).contiguous().transpose(1, 2))
-
-    @staticmethod
-    def backward(ctx, grad):
-        inputs, weight = ctx.saved_tensors
-        needs_bias, needs_inputs, needs_weight = ctx.needs_input_grad
-        grad_bias = grad.sum(1, keepdim=True) if needs_bias else None
-        grad_inputs = th.bmm(grad, weight.transpose(1, 2)) if needs_inputs else None
-        grad_weight = th.bmm(grad.transpose(1, 2), inputs).transpose(1, 2).contiguous() if needs_weight else None
-        return grad_bias, grad_inputs, grad_weight
-
-
-def carried_forward(self, inputs, members=slice(None), start=0, stop=None):
-    """``StackedMLP.forward`` as it was: layers from a tuple, narrow layers through ``NarrowBaddbmm``."""
-    hidden = inputs
-    every = members == slice(None)
-    last = len(self.layers) - 1
-    for layer in range(last + 1)[start:stop]:
-        weight, bias = self.layers[layer]
-        if not every:
-            bias, weight = bias[members], weight[members]
-        if not self.narrow[layer]:
-            hidden = th.baddbmm(bias, hidden, weight)
-        elif th.is_grad_enabled():
-            hidden = NarrowBaddbmm.apply(bias, hidden, weight)
-        else:
-            hidden = NarrowBaddbmm.product(bias, hidden, weight)
-        if layer < last:
-            hidden = self.activation(hidden)
-    return th.tanh(hidden) if self.squash_output and stop is None else hidden
-
-
-def stacked_layers(model, narrow: bool) -> None:
-    """``StackedMLP`` reading its layers from a tuple of (weight, bias), with ``NarrowBaddbmm`` or without."""
-    for module in model.policy.modules():
-        if isinstance(module, StackedMLP):
-            object.__setattr__(module, "layers", tuple(zip(module.weights, module.biases)))
-            fan_outs = [weight.shape[-1] for weight in module.weights]
-            object.__setattr__(module, "narrow", tuple(narrow and 1 < fan_out < 16 for fan_out in fan_outs))
-            object.__setattr__(module, "forward", types.MethodType(carried_forward, module))
-
-
-def relu_in_place(model) -> None:
-    for module in model.policy.modules():
-        if isinstance(module, StackedMLP):
-            module.activation = nn.ReLU(inplace=True)
-
-
-def numpy_rollouts(model) -> None:
-    """The rollouts' actions from the numpy actor (``stapp_sb3.maddpg.fast.NumpyActor``)."""
-    model.predict = NumpyActor(model).predict
-
-
-class RowsNormalActionNoise(VectorizedActionNoise):
-    """SB3's ``VectorizedActionNoise`` of one ``NormalActionNoise``, all rows in one draw (the same numbers)."""
-
-    def __call__(self) -> np.ndarray:
-        base = self.base_noise
-        size = (self.n_envs, *np.shape(base._mu))
-        return np.random.normal(base._mu, base._sigma, size=size).astype(base._dtype)
-
-
-def rows_noise(model) -> None:
-    model.action_noise = RowsNormalActionNoise(model.action_noise.base_noise, model.env.num_envs)
-
-
-SPEED_UPS = {
-    "fused Adam's kernels called directly (torch._fused_adam_)": [direct_fused_adam],
-    "gradients reset by hand, not zero_grad()": [grads_reset_by_hand],
-    "polyak as one torch._foreach_lerp_": [],  # time_learn swaps the algorithm's polyak_update
-    "layers from a tuple, not the ParameterList": [lambda model: stacked_layers(model, narrow=False)],
-    "NarrowBaddbmm for layers with 2-15 outputs (and the tuple)": [lambda model: stacked_layers(model, narrow=True)],
-    "ReLU in place": [relu_in_place],
-    "numpy actor in the rollouts": [numpy_rollouts],
-    "exploration noise of all rows in one draw": [rows_noise],
-}
-ALL_SPEED_UPS = "all of them"
-UNFUSED = "Adam's default step (optimizer_kwargs={}), not fused=True"
-LERP = "polyak as one torch._foreach_lerp_"
-
-
-def with_speed_ups(model, names: list[str]):
-    for name in names:
-        for apply in SPEED_UPS[name]:
-            apply(model)
-    model.lerp = LERP in names
-    return model
-
-
 def time_learn(model, vector_steps: int) -> float:
-    if getattr(model, "lerp", False):
-        maddpg_module.polyak_update = foreach_lerp
-        try:
-            return time_learn_as_is(model, vector_steps)
-        finally:
-            maddpg_module.polyak_update = polyak_update
-    return time_learn_as_is(model, vector_steps)
-
-
-def time_learn_as_is(model, vector_steps: int) -> float:
     started = time.perf_counter()
     model.learn(model.env.num_envs * vector_steps, reset_num_timesteps=False)
     return vector_steps * N_ENVS / (time.perf_counter() - started)  # env-steps/s (sub-env steps)
@@ -421,44 +255,30 @@ def paired_main(args) -> None:
         f" env-steps/s of learn, {args.paired} interleaved pairs of blocks of 100 vector steps; median (range)"
     )
     models = {name: build(name, n_uavs, HIDDEN) for name in ("td3", "matd3")}
-    versus_plain: dict[str, object] = {}
-    if args.speed_ups:
-        for name in SPEED_UPS:
-            versus_plain[name] = with_speed_ups(build("matd3", n_uavs, HIDDEN), [name])
-        versus_plain[ALL_SPEED_UPS] = with_speed_ups(build("matd3", n_uavs, HIDDEN), list(SPEED_UPS))
-        # the other way round: what the default fused=True (a public option) gives over Adam's own default
-        versus_plain[UNFUSED] = build("matd3", n_uavs, HIDDEN, optimizer_kwargs={})
-    print("| compared | ratio of env-steps/s, median (range) | first model's env-steps/s, median |")
-    print("|---|---|---|")
-    rates = {name: statistics.median(time_learn(model, 100) for _ in range(3)) for name, model in models.items()}
     ratios = paired_learn(models, "td3", 100, args.paired)["matd3"]
+    rates = {name: statistics.median(time_learn(model, 100) for _ in range(3)) for name, model in models.items()}
+    print("| compared | ratio of env-steps/s, median (range) | env-steps/s, medians of 3 blocks after |")
+    print("|---|---|---|")
     print(
         f"| MATD3 / TD3 | {statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f})"
-        f" | {rates['matd3']:.0f} (TD3 {rates['td3']:.0f}) |"
+        f" | {rates['matd3']:.0f} / {rates['td3']:.0f} |"
     )
-    if versus_plain:
-        plain = {"plain": models["matd3"], **versus_plain}
-        for name, ratios in paired_learn(plain, "plain", 100, args.paired).items():
-            rate = statistics.median(time_learn(plain[name], 100) for _ in range(3))
-            print(
-                f"| MATD3 with {name} / MATD3 | {statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f})"
-                f" | {rate:.0f} |"
-            )
 
 
-# Where ``learn``'s time goes: (label, function name, a part of its file's path) whose cumulative cProfile time is
-# summed. The update's forward passes are what is left of ``train`` after the others.
+# Where ``learn``'s time goes: (label, function name, a part of its file's path, the name of its caller or None)
+# whose cumulative cProfile time is summed (with a caller: only the calls from it). The update's forward passes are
+# what is left of ``train`` after its other parts.
 PROFILE_PARTS = (
-    ("env step (VecEnv.step)", "step", "vec_env/base_vec_env.py"),
-    ("actions: predict", "predict", "common/base_class.py"),
-    ("actions: exploration noise", "__call__", "common/noise.py"),
-    ("replay buffer add", "add", "buffers.py"),
-    ("update: minibatch sample", "sample", "buffers.py"),
-    ("update: backward", "backward", "torch/autograd/__init__.py"),
-    ("update: Adam step", "wrapper", "torch/optim/optimizer.py"),
-    ("update: zero_grad", "zero_grad", "torch/optim/optimizer.py"),
-    ("update: polyak_update", "polyak_update", "common/utils.py"),
-    ("update: set_training_mode", "set_training_mode", "policies.py"),
+    ("env step (VecEnv.step)", "step", "vec_env/base_vec_env.py", None),
+    ("actions: predict", "predict", "common/base_class.py", None),
+    ("actions: exploration noise", "__call__", "common/noise.py", None),
+    ("replay buffer add", "add", "buffers.py", None),
+    ("update: minibatch sample", "sample", "buffers.py", "train"),
+    ("update: backward", "backward", "torch/_tensor.py", "train"),
+    ("update: Adam step", "wrapper", "torch/optim/optimizer.py", "train"),
+    ("update: zero_grad", "zero_grad", "torch/optim/optimizer.py", None),  # called through a wrapper
+    ("update: polyak_update", "polyak_update", "common/utils.py", "train"),
+    ("update: set_training_mode", "set_training_mode", "policies.py", "train"),
 )
 
 
@@ -473,16 +293,20 @@ def profile_learn(model, vector_steps: int) -> dict[str, float]:
     profiler.disable()
     stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
 
-    def cumulative(function: str, path: str) -> float:
-        """The function's cumulative time, not counted again where it calls itself or a namesake (SB3's
-        ``set_training_mode`` calls its networks')."""
-        return sum(
-            row[3]
-            for (file, _, name), row in stats.items()
-            if name == function and path in file and not all(caller[2] == name for caller in row[4])
-        )
+    def cumulative(function: str, path: str, caller: str | None = None) -> float:
+        """The function's cumulative time; with ``caller``, of its calls from that function. Without, not counted
+        again where a namesake of the same files calls it (SB3's ``set_training_mode`` calls its networks')."""
+        total = 0.0
+        for (file, _, name), row in stats.items():
+            if name != function or path not in file:
+                continue
+            if caller is not None:
+                total += sum(timing[3] for (_, _, calling), timing in row[4].items() if calling == caller)
+            elif not all(calling == name and path in calling_file for calling_file, _, calling in row[4]):
+                total += row[3]
+        return total
 
-    parts = {label: cumulative(function, path) for label, function, path in PROFILE_PARTS}
+    parts = {label: cumulative(function, path, caller) for label, function, path, caller in PROFILE_PARTS}
     train = cumulative("train", "maddpg/maddpg.py") + cumulative("train", "td3/td3.py")
     parts["update: forward passes, losses and the rest"] = train - sum(
         value for label, value in parts.items() if label.startswith("update:")
@@ -562,7 +386,6 @@ def main() -> None:
         "--critic-net-arch", type=int, nargs="+", default=HIDDEN, help="hidden layer sizes of every critic"
     )
     parser.add_argument("--paired", type=int, default=0, help="only the focused comparison, in this many pairs")
-    parser.add_argument("--speed-ups", action="store_true", help="with --paired: each carried speed-up against MATD3")
     parser.add_argument("--profile", action="store_true", help="only where learn's time goes, TD3 and MATD3")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
