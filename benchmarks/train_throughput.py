@@ -332,29 +332,53 @@ def matmul_share(model, n_updates: int) -> tuple[float, list[tuple[str, float]]]
     return matmuls / total, [(event.key, event.self_cpu_time_total / 1e3 / n_updates) for event in top]
 
 
+def timed_learn(model, vector_steps: int) -> tuple[float, float]:
+    """ms per vector step of ``learn``, and of the ``train`` calls within it."""
+    in_train = [0.0]
+    train = model.train
+
+    def timed_train(*args, **kwargs):
+        started = time.perf_counter()
+        try:
+            return train(*args, **kwargs)
+        finally:
+            in_train[0] += time.perf_counter() - started
+
+    model.train = timed_train
+    try:
+        started = time.perf_counter()
+        model.learn(model.env.num_envs * vector_steps, reset_num_timesteps=False)
+        elapsed = time.perf_counter() - started
+    finally:
+        del model.train
+    return 1e3 * elapsed / vector_steps, 1e3 * in_train[0] / vector_steps
+
+
 def profile_main(args) -> None:
     """The breakdown of ``--profile``."""
     (n_uavs,) = args.n_uavs
     models = {name: build(name, n_uavs, HIDDEN) for name in ("td3", "matd3")}
-    # Without a profiler first: a vector step of learn, and an update alone
+    # Without a profiler first: a vector step of learn, and the part of it in train (timed around each call)
     steps: dict[str, list[float]] = {name: [] for name in models}
     updates: dict[str, list[float]] = {name: [] for name in models}
     for _ in range(args.repeats):
         for name, model in models.items():
-            steps[name].append(1e3 * N_ENVS / time_learn(model, 100))
-            updates[name].append(1e3 / time_updates(lambda model=model: model.train(1, BATCH), 100))
+            step, update = timed_learn(model, 100)
+            steps[name].append(step)
+            updates[name].append(update)
     print(
         f"torch {th.__version__}, {th.get_num_threads()} threads; N = {n_uavs}, {N_ENVS} sub-envs, batch {BATCH};"
-        f" ms per vector step, medians of {args.repeats} interleaved runs of 100 vector steps (100 updates)"
+        f" ms per vector step, medians of {args.repeats} interleaved runs of 100 vector steps"
     )
     print("| without a profiler | TD3 (ms) | MATD3 (ms) | MATD3 - TD3 (ms) |")
     print("|---|---|---|---|")
     step = {name: statistics.median(values) for name, values in steps.items()}
     update = {name: statistics.median(values) for name, values in updates.items()}
+    rest = {name: statistics.median(s - u for s, u in zip(steps[name], updates[name])) for name in models}
     rows = (
         ("a vector step of learn", step),
-        ("an update, train(1, 256), alone", update),
-        ("the rest: env step, actions, buffer", {name: step[name] - update[name] for name in models}),
+        ("its update (train)", update),
+        ("the rest: env step, actions, buffer", rest),
     )
     for label, values in rows:
         print(f"| {label} | {values['td3']:.2f} | {values['matd3']:.2f} | {values['matd3'] - values['td3']:+.2f} |")
