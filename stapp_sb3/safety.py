@@ -184,8 +184,8 @@ class SafetyFilter:
         projected = self._project(slid, unit, limit)
         # Where the sweeps have not converged on a UAV pair, shrink the command until its UAV constraints hold
         # (v = 0 satisfies them while the UAVs are apart), so two filtered UAVs never fly into each other. Threat
-        # constraints are left to the sliding projection: shrinking there too stops UAVs at disc edges (measured:
-        # TCR 0.98 -> 0.96 at N = 3 for CPBAT 0.03% -> 0).
+        # constraints are left to the sliding projection: shrinking there too stops UAVs at disc edges, short of
+        # their targets.
         if self._n_others:
             pairs, pair_limit = unit[:, : self._n_others], limit[:, : self._n_others]
             towards_speed = (pairs @ projected[:, :, None])[..., 0]  # v . n, (M, n_uavs - 1)
