@@ -19,7 +19,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-# Adam's fused kernels (one kernel per parameter tensor) run on the CPU from torch 2.4 on, on CUDA before.
+# Whether torch has Adam's fused implementation (one kernel per parameter tensor) for CPU tensors.
 FUSED_ADAM = tuple(int(part) for part in th.__version__.split(".")[:2]) >= (2, 4)
 
 
