@@ -78,6 +78,7 @@ class ModelPolicy:
         self.name = name
         self.encoding = encoding
         self.arrival = arrival
+        self.predict = _fastest_predict(model)
 
     @classmethod
     def for_env(cls, model: Any, name: str, env: Any, arrival_radius: float | None = None) -> ModelPolicy:
@@ -95,10 +96,24 @@ class ModelPolicy:
     def act(self, observations: np.ndarray) -> np.ndarray:
         if self.encoding is not None:
             observations = self.encoding.encode(observations)
-        actions, _ = self.model.predict(observations, deterministic=True)
+        actions, _ = self.predict(observations, deterministic=True)
         if self.arrival is not None:
             actions = self.arrival.cap(actions, observations)
         return actions
+
+
+def _fastest_predict(model: Any) -> Any:
+    """``model.predict``, or for a MADDPG/MATD3 MLP actor on the CPU the same actions through
+    ``stapp_sb3.maddpg.fast.NumpyActor`` (a handful of small matmuls decide faster in numpy; tested to agree)."""
+    policy: Any = getattr(model, "policy", None)
+    if type(policy).__module__ != "stapp_sb3.maddpg.policies" or policy.device.type != "cpu":
+        return model.predict
+    from stapp_sb3.maddpg.fast import NumpyActor
+
+    try:
+        return NumpyActor(model).predict
+    except ValueError:  # an actor it does not run (another activation): torch's predict
+        return model.predict
 
 
 class EntityModelPolicy(ModelPolicy):

@@ -6,13 +6,14 @@ from __future__ import annotations
 import json
 import zipfile
 
+import numpy as np
 import pytest
 from stable_baselines3 import TD3
 
 from stapp_sb3 import MATD3, make_vec_env
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.model_record import ModelRecord
-from stapp_sb3.policy import load_policy, recorded_env_config
+from stapp_sb3.policy import ModelPolicy, load_policy, recorded_env_config
 from stapp_sb3.safe_load import load_model
 from stapp_sb3.safety import SafetyFilter
 
@@ -51,3 +52,17 @@ def test_replace_and_attach_leave_the_original_and_copy_the_env(tmp_path):
     changed.attach(model)
     model.env_config["n_uavs"] = 5  # the model's copy, not the record's
     assert record.env_config == {"n_uavs": 3} and ModelRecord.of(model).env_config == {"n_uavs": 5}
+
+
+def test_a_matd3_flies_through_the_numpy_actor_with_the_actions_of_predict():
+    """ModelPolicy decides with stapp_sb3.maddpg.fast.NumpyActor where it applies (an MlpPolicy on the CPU); the
+    actions are predict's."""
+    env = raw_env()
+    model = MATD3("MlpPolicy", make_vec_env(1, seed=0), **SMALL)
+    observations, _ = env.reset(seed=4)
+    rows = np.stack(list(observations.values()))
+    flown = ModelPolicy(model, "matd3")
+    assert flown.predict.__qualname__ == "NumpyActor.predict"
+    np.testing.assert_allclose(flown.act(rows), model.predict(rows, deterministic=True)[0], atol=1e-6)
+    td3 = TD3("MlpPolicy", make_vec_env(1, seed=0), **SMALL)
+    assert ModelPolicy(td3, "td3").predict == td3.predict  # SB3's own policies: their predict
