@@ -70,7 +70,8 @@ def test_a_model_loads_and_predicts_as_sb3_loads_it(saved):
     np.testing.assert_array_equal(safe.predict(observations, deterministic=True)[0], expected)
     assert safe.observation_space == algorithm.load(path).observation_space
     policy = load_policy(f"{algorithm.__name__.lower()}:{path}", raw_env(n_uavs=3, max_steps=10))
-    np.testing.assert_array_equal(policy.act(observations[:3]), expected[:3])
+    # flown as stapp evaluate flies it (MATD3 through the numpy actor: the same actions to float32 rounding)
+    np.testing.assert_allclose(policy.act(observations[:3]), expected[:3], atol=1e-6)
 
 
 def test_a_pickled_entry_off_the_allow_list_is_refused_and_runs_nothing(saved, tmp_path, capsys):
