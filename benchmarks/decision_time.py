@@ -4,10 +4,10 @@ For N = 3, 5, 10: an untrained MATD3 of the default architecture (the time does 
 env's own observations through ``MATD3.predict`` (SB3's predict, the actor in torch) and through the opt-in numpy
 actor (``stapp_sb3.maddpg.fast.NumpyActor``); the default MATD3 (assignment encoding) as ``stapp evaluate`` flies it
 (``ModelPolicy``: encode every UAV's observation, then the actor, through ``NumpyActor`` where it applies), with the
-arrival hold after it, and the same behind the ``SafetyFilter``; a shipped policy's whole decision as ``stapp evaluate`` flies it; and the classical
-planner. The states are those of the shipped policy's own episodes on 10 generated layouts (the filter's cost
-depends on how often a command meets a constraint, so a single start state would flatter it). Interleaved repeats,
-medians.
+arrival hold after it, and the same behind the ``SafetyFilter``; a shipped policy's whole decision as ``stapp
+evaluate`` flies it; and the classical planner. The states are those of the shipped policy's own episodes on 10
+generated layouts (the filter's cost depends on how often a command meets a constraint, so a single start state
+would flatter it). Interleaved repeats, medians.
 
     python benchmarks/decision_time.py
 """
