@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import base64
 import importlib.util
 import json
 import re
 import signal
 import subprocess
 import sys
+import warnings
 import zipfile
 from dataclasses import replace
 from pathlib import Path
@@ -175,17 +177,54 @@ def test_resume_applies_overridden_hyperparameters(tmp_path):
 def test_resume_applies_an_override_the_checkpoint_has_no_key_for(tmp_path):
     """A checkpoint of an older version lacks the newer keys (policy_gradient before 0.2.2); overrides still apply."""
     first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
-    checkpoint = latest_checkpoint(first.run_dir).model
+    data = _checkpoint_data(first.run_dir)
+    del data["policy_gradient"]
+    _rewrite_checkpoint_data(first.run_dir, data)
+    config = load_train_config(first.run_dir / "config.yaml", {"total_timesteps": 600, "policy_gradient": "replayed"})
+    assert train(config, first.run_dir, resume=True).model.policy_gradient == "replayed"
+
+
+def test_resume_does_not_unpickle_what_the_config_overrides(tmp_path, monkeypatch):
+    """A checkpoint of an older version pickled its action noise as a class that is gone (0.2.1's
+    RowsNormalActionNoise): the resumed run takes the config's noise, and SB3 does not try the pickle."""
+    import pickle
+
+    from stapp_sb3.maddpg import maddpg as maddpg_module
+
+    first = train(tiny_config(tmp_path, algo="matd3", total_timesteps=300, eval_freq=0))
+
+    class RowsNormalActionNoise:  # pickled by reference to a module attribute that is then removed
+        pass
+
+    RowsNormalActionNoise.__module__ = maddpg_module.__name__
+    RowsNormalActionNoise.__qualname__ = "RowsNormalActionNoise"
+    monkeypatch.setattr(maddpg_module, "RowsNormalActionNoise", RowsNormalActionNoise, raising=False)
+    gone = base64.b64encode(pickle.dumps(RowsNormalActionNoise())).decode()
+    monkeypatch.delattr(maddpg_module, "RowsNormalActionNoise")
+    data = _checkpoint_data(first.run_dir)
+    data["action_noise"] = {":type:": "<class 'RowsNormalActionNoise'>", ":serialized:": gone}
+    _rewrite_checkpoint_data(first.run_dir, data)
+    config = load_train_config(first.run_dir / "config.yaml", {"total_timesteps": 600, "exploration_noise": 0.07})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # SB3 warns "Could not deserialize object" when it tries and fails
+        model = train(config, first.run_dir, resume=True).model
+    assert model.action_noise._noises[0]._sigma == pytest.approx([0.07, 0.07])
+
+
+def _checkpoint_data(run_dir: Path) -> dict:
+    with zipfile.ZipFile(latest_checkpoint(run_dir).model) as archive:
+        return json.loads(archive.read("data"))
+
+
+def _rewrite_checkpoint_data(run_dir: Path, data: dict) -> None:
+    """The newest checkpoint with its ``data`` entry (SB3's JSON of the model's attributes) replaced."""
+    checkpoint = latest_checkpoint(run_dir).model
     with zipfile.ZipFile(checkpoint) as archive:
         entries = {name: archive.read(name) for name in archive.namelist()}
-    data = json.loads(entries["data"])
-    del data["policy_gradient"]
     entries["data"] = json.dumps(data).encode()
     with zipfile.ZipFile(checkpoint, "w") as archive:
         for name, content in entries.items():
             archive.writestr(name, content)
-    config = load_train_config(first.run_dir / "config.yaml", {"total_timesteps": 600, "policy_gradient": "replayed"})
-    assert train(config, first.run_dir, resume=True).model.policy_gradient == "replayed"
 
 
 def test_resume_refuses_another_observation_encoding(tmp_path):

@@ -53,17 +53,21 @@ def resume_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorit
     checkpoint = latest_checkpoint(run_dir, config.save_replay_buffer)
     buffer = f" and {checkpoint.replay_buffer.name}" if checkpoint.replay_buffer is not None else ""
     print(f"resuming from {checkpoint.model}{buffer}", flush=True)
-    data, _, _ = load_from_zip_file(checkpoint.model, device="cpu", load_data=True)
+    overrides = {key: value for key, value in algorithm_keywords(config).items() if key in RESUMABLE}
+    # The overrides go to SB3 as custom_objects, so that the zip's own values of them are not unpickled (an older
+    # version's action noise names a class that is gone), and as keyword arguments, since SB3 applies
+    # custom_objects only to keys the zip has and a checkpoint of an older version may lack one (policy_gradient
+    # before 0.2.2)
+    data, _, _ = load_from_zip_file(checkpoint.model, device="cpu", load_data=True, custom_objects=overrides)
     trained_on = ModelRecord.from_data(data or {}).observation_encoding
     if trained_on != config.observation_encoding:
         raise ValueError(
             f"observation_encoding: {checkpoint.model} was trained on {trained_on!r}, "
             f"not {config.observation_encoding!r}"
         )
-    overrides = {key: value for key, value in algorithm_keywords(config).items() if key in RESUMABLE}
-    # As keyword arguments, not custom_objects: SB3 applies those only to keys the zip has, and a checkpoint of
-    # an older version may lack one (policy_gradient before 0.2.2)
-    model = algorithm_class(config.algo).load(checkpoint.model, env=env, device=config.device, **overrides)
+    model = algorithm_class(config.algo).load(
+        checkpoint.model, env=env, device=config.device, custom_objects=overrides, **overrides
+    )
     # a resumed run may go on behind the filter, or fly with another hold
     ModelRecord.of(model).replace(safety_filter=config.shield, arrival_radius=config.arrival_radius).attach(model)
     if checkpoint.replay_buffer is not None:
