@@ -1,10 +1,11 @@
-"""A probe of the entity policy's imitation at one world: does weighting the labels near a teammate cut collisions?
+"""A probe of the entity policy's imitation at one world: which settings cut the UAV-UAV collisions?
 
 DAgger from the classical planner (``stapp_sb3.imitation``'s rounds, teacher and margins) at N = 5 with 4 threats
 only, 8 rounds of 100 episodes and 2,500 gradient steps of 256 labels, with the squared error of each label weighed
-``--near-weight`` times where the UAV has a teammate within 0.25 (1: the package's loss), and the actor's Sinkhorn
-``--sinkhorn-iterations``. The student is then flown on 200 generated layouts (seed 30) of n3d2, n5d4 and n10d4
-with torch on one thread, and the summary printed and written to ``--out``.
+``--near-weight`` times where the UAV has a teammate within 0.25 (``ImitationConfig.near_teammate_weight``), the
+actor's ``--sinkhorn-iterations`` and ``--nearest-teammates``, and the teacher's ``--teacher-uav-separation``. The
+student is then flown on 200 generated layouts (seed 30) of n3d2, n5d4 and n10d4 with torch on one thread, and the
+summary printed and written to ``--out``.
 
     python benchmarks/imitation_probe.py --seed 0 --near-weight 1 --out /tmp/probe_base_s0.json
     python benchmarks/imitation_probe.py --seed 0 --near-weight 10 --out /tmp/probe_near10_s0.json
@@ -50,13 +51,21 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--near-weight", type=float, default=1.0)
     parser.add_argument("--sinkhorn-iterations", type=int, default=10)
+    parser.add_argument("--nearest-teammates", type=int, default=0, help="the actor's nearest_teammates")
+    parser.add_argument(
+        "--teacher-uav-separation", type=float, default=None, help="the teacher's (None: ImitationConfig's)"
+    )
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
     th.set_num_threads(1)
     th.manual_seed(args.seed)
     teacher_config, n_uavs, n_threats = ImitationConfig(), 5, 4
+    if args.teacher_uav_separation is not None:
+        teacher_config.teacher_uav_separation = args.teacher_uav_separation
     layout = _layout((n_uavs, n_threats))
-    actor = EntityActor(layout, 2, sinkhorn_iterations=args.sinkhorn_iterations)
+    actor = EntityActor(
+        layout, 2, sinkhorn_iterations=args.sinkhorn_iterations, nearest_teammates=args.nearest_teammates
+    )
     optimizer = th.optim.Adam(actor.parameters(), lr=teacher_config.learning_rate)
     generator = np.random.default_rng(args.seed)
     env = raw_env(n_uavs=n_uavs, n_threats=n_threats)

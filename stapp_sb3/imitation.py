@@ -5,8 +5,9 @@ The planner is the teacher during training only. Each round flies episodes of MU
 ``beta_k = teacher_decay ** k`` (round k; round 0 is the teacher's alone) and by the student otherwise, and in every
 step the teacher labels every UAV's observation with its action and its assigned target (``ClassicalPlanner``,
 replanned along the student's own trajectory). The student (``EntityActor``) is fitted to all labels gathered so far:
-squared error to the teacher's action, plus ``assignment_weight`` times the negative log-likelihood its assignment
-row gives the teacher's target. In flight the student reads only its observation.
+squared error to the teacher's action (weighed ``near_teammate_weight`` times where the UAV has a teammate within
+``near_teammate_distance``: there an error is a collision), plus ``assignment_weight`` times the negative
+log-likelihood its assignment row gives the teacher's target. In flight the student reads only its observation.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ class ImitationConfig:
     teacher_decay: float = 0.5
     n_uavs: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
     n_threats: tuple[int, ...] = (2, 4)
+    near_teammate_weight: float = 1.0
+    near_teammate_distance: float = 0.25
     # The teacher keeps wider margins than the classical planner's own (0.03, 0.005, 0.12) and stops nearer the
     # target's centre (0.08): the student's errors then land in the margins, not in collisions or short of arrival.
     teacher_path_margin: float = 0.07
@@ -53,6 +56,10 @@ class ImitationConfig:
                 raise ValueError(
                     f"imitation {name}: expected an integer >= {0 if name == 'rounds' else 1}, got {value!r}"
                 )
+        for name in ("near_teammate_weight", "near_teammate_distance"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not 0 < value < float("inf"):
+                raise ValueError(f"imitation {name}: expected a finite number > 0, got {value!r}")
         if not 0 <= self.teacher_decay <= 1:
             raise ValueError(f"imitation teacher_decay: expected a number in [0, 1], got {self.teacher_decay!r}")
         for name in ("n_uavs", "n_threats"):
@@ -134,8 +141,10 @@ def imitate(
                 if not labels[world].chunks:
                     continue
                 batch_observations, batch_actions, batch_targets = labels[world].sample(config.batch_size, generator)
-                predicted, log_alpha = actor.decide(batch_observations, _layout(world))
-                loss = loss + (predicted - batch_actions).square().sum(-1).mean()
+                layout = _layout(world)
+                predicted, log_alpha = actor.decide(batch_observations, layout)
+                weights = _label_weights(batch_observations, layout, config)
+                loss = loss + (weights * (predicted - batch_actions).square().sum(-1)).sum() / weights.sum()
                 assigned = batch_targets >= 0
                 if config.assignment_weight and assigned.any():
                     nll = -log_alpha[assigned].gather(1, batch_targets[assigned, None]).mean()
@@ -163,6 +172,16 @@ def imitate(
             f" {record['seconds']} s"
         )
     return history
+
+
+def _label_weights(observations: th.Tensor, layout: EntityLayout, config: ImitationConfig) -> th.Tensor:
+    """Each label's weight in the action loss (rows,): ``near_teammate_weight`` where the UAV's nearest teammate is
+    within ``near_teammate_distance``, else 1."""
+    teammates = layout.split(observations)[2]  # (rows, M, 2), relative positions
+    if teammates.shape[1] == 0:
+        return observations.new_ones(observations.shape[0])
+    near = teammates.norm(dim=-1).amin(dim=1) < config.near_teammate_distance
+    return th.where(near, config.near_teammate_weight, 1.0).to(observations.dtype)
 
 
 def _layout(world: tuple[int, int]) -> EntityLayout:

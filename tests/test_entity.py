@@ -33,8 +33,9 @@ def permuted(observations: th.Tensor, layout: EntityLayout, seed: int = 1) -> th
     return observations[:, columns]
 
 
-def test_actions_do_not_depend_on_the_order_of_entities():
-    actor = EntityActor(LAYOUT, 2)
+@pytest.mark.parametrize("nearest_teammates", [0, 2])
+def test_actions_do_not_depend_on_the_order_of_entities(nearest_teammates):
+    actor = EntityActor(LAYOUT, 2, nearest_teammates=nearest_teammates)
     observations = entity_rows(LAYOUT, 64)
     with th.no_grad():
         actions, log_alpha = actor.decide(observations)
@@ -56,7 +57,7 @@ def test_turning_the_scene_turns_the_action():
 
 
 def test_one_actor_flies_any_counts():
-    actor = EntityActor(LAYOUT, 2)
+    actor = EntityActor(LAYOUT, 2, nearest_teammates=3)  # more slots than some layouts have teammates
     for layout in (EntityLayout(3, 2, 2), EntityLayout(10, 9, 4), EntityLayout(1, 0, 0), EntityLayout(2, 4, 0)):
         actions = actor.rows(entity_rows(layout, 7), layout)
         assert actions.shape == (7, 2) and actions.abs().max() <= 1
@@ -124,6 +125,20 @@ def test_imitation_brings_the_student_to_the_teacher():
         ImitationConfig(teacher_decay=2.0)
 
 
+def test_imitation_weighs_the_labels_of_a_uav_near_a_teammate():
+    from stapp_sb3.imitation import _label_weights
+
+    layout = EntityLayout(3, 2, 0)
+    observations = th.zeros(3, layout.obs_dim)
+    observations[:, 10:14] = th.tensor([[0.2, 0.0, 0.9, 0.0], [0.3, 0.0, 0.0, -0.4], [0.0, 0.1, 0.5, 0.5]])
+    weights = _label_weights(observations, layout, ImitationConfig(near_teammate_weight=10.0))
+    np.testing.assert_allclose(weights, [10.0, 1.0, 10.0])  # nearest teammate at 0.2, 0.3 and 0.1
+    alone = EntityLayout(1, 0, 0)
+    np.testing.assert_allclose(_label_weights(th.zeros(2, alone.obs_dim), alone, ImitationConfig()), [1.0, 1.0])
+    with pytest.raises(ValueError, match="near_teammate_weight"):
+        ImitationConfig(near_teammate_weight=0.0)
+
+
 def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path, monkeypatch):
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.policy import EntityModelPolicy, load_policy
@@ -140,6 +155,9 @@ def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path,
         imitation_gradient_steps=5,
         imitation_n_uavs=[3, 4],
         imitation_n_threats=[2],
+        imitation_near_weight=5.0,
+        sinkhorn_iterations=3,
+        nearest_teammates=2,
         total_timesteps=0,
         eval_episodes=3,
         eval_freq=1000,
@@ -151,6 +169,9 @@ def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path,
     imitation = json.loads((tmp_path / "run" / "imitation.json").read_text())
     assert imitation["config"]["n_uavs"] == [3, 4] and len(imitation["rounds"]) == 1
     assert (tmp_path / "run" / "final_model.zip").is_file()
+    assert imitation["config"]["near_teammate_weight"] == 5.0
+    actor = load_model(tmp_path / "run" / "final_model.zip").policy.actor
+    assert (actor.sinkhorn_iterations, actor.nearest_teammates) == (3, 2)
     assert len(result.eval_history) == 1 and 0 <= result.eval_history[0]["tcr"] <= 1
     assert list((tmp_path / "run" / "checkpoints").glob("model_0_steps.zip"))
     info = json.loads((tmp_path / "run" / "run_info.json").read_text())
@@ -167,6 +188,8 @@ def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path,
         TrainConfig(imitation_rounds=1).validate()
     with pytest.raises(ValueError, match="observation_encoding spec"):
         TrainConfig(policy="entity").validate()
+    with pytest.raises(ValueError, match="nearest_teammates: an option of the entity policy"):
+        TrainConfig(nearest_teammates=2).validate()
 
 
 def test_a_saved_entity_model_flies_other_counts_than_it_was_saved_for(tmp_path):

@@ -11,8 +11,10 @@ teammates and obstacles, each a position relative to i. The actor decides in two
    is what an imitation loss supervises (``stapp_sb3.imitation``).
 2. **Flight.** The goal g = sum_t alpha_t G_t; the obstacles and the teammates (with the goals their rows point at),
    in g's frame (x towards g), are pooled by permutation-invariant encoders (mean and max, as Deep Sets / PIC pool)
-   into one vector, and an MLP maps it with i's velocity and |g| to a velocity in g's frame, turned back to the
-   world's axes and kept in the unit disc. The action is a planar velocity command (2 columns, the observation's
+   into one vector; the ``nearest_teammates`` nearest teammates' features also enter one by one, nearest first (as
+   Muthusamy et al.'s policies read their k nearest robots: a pooled set blurs where the one about to collide is).
+   An MLP maps these with i's velocity and |g| to a velocity in g's frame, turned back to the world's axes and kept
+   in the unit disc. The action is a planar velocity command (2 columns, the observation's
    axes).
 
 Nothing in the weights depends on the counts, so the same parameters fly N = 3 or 10 (``EntityLayout`` only says
@@ -37,6 +39,7 @@ OWN_COLUMNS = 4  # velocity (2), position (2)
 ENTITY_COLUMNS = 2  # a position relative to the agent
 ACTION_COLUMNS = 2  # a velocity command in the observation's axes
 DETOUR_WIDTH = 16  # encoding of one obstacle's clearance from a segment (the assignment's costs)
+NEAREST_COLUMNS = 9  # one of the nearest teammates for the flight head: its 8 features and a presence flag
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +144,8 @@ class EntityActor(nn.Module):
     :param sinkhorn_iterations: row-column normalisation rounds of the assignment
     :param detour_range: the obstacle clearances (from the segment between an agent and a goal) that the assignment's
         costs tell apart, from 0 to this (MUTAPP: a UAV touches a threat at 0.2)
+    :param nearest_teammates: how many of the nearest teammates the flight head reads one by one (0: the pooled set
+        only); fewer teammates than this fill their slots with zeros, flagged absent
     """
 
     detour_centres: th.Tensor
@@ -155,8 +160,11 @@ class EntityActor(nn.Module):
         net_arch: list[int] | None = None,
         sinkhorn_iterations: int = 10,
         detour_range: float = 0.5,
+        nearest_teammates: int = 0,
     ) -> None:
         super().__init__()
+        if not isinstance(nearest_teammates, int) or nearest_teammates < 0:
+            raise ValueError(f"nearest_teammates: expected an integer >= 0, got {nearest_teammates!r}")
         if action_dim != ACTION_COLUMNS:
             raise ValueError(
                 f"action_space: the entity actor commands a planar velocity (2 columns, the observation's axes), the "
@@ -165,6 +173,7 @@ class EntityActor(nn.Module):
         self.layout = layout
         self.embed_dim = embed_dim
         self.sinkhorn_iterations = sinkhorn_iterations
+        self.nearest_teammates = nearest_teammates
         # Cost of agent u reaching goal t: the straight distance plus a learned correction, from that distance and,
         # summed over the obstacles, each one's clearance from the segment u -> t in a basis of hat functions at
         # DETOUR_WIDTH centres over [0, detour_range] (as SchNet expands distances in radial basis functions; turning
@@ -178,7 +187,8 @@ class EntityActor(nn.Module):
         self.obstacle_encoder = _mlp([7, embed_dim, embed_dim])
         self.teammate_encoder = _mlp([8, embed_dim, embed_dim])
         hidden = list(net_arch) if net_arch is not None else [128, 128]
-        self.head = _mlp([2 + 1 + 4 * embed_dim, *hidden, ACTION_COLUMNS])
+        nearest_width = NEAREST_COLUMNS * nearest_teammates
+        self.head = _mlp([2 + 1 + 4 * embed_dim + nearest_width, *hidden, ACTION_COLUMNS])
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         rows = observations.reshape(-1, observations.shape[-1])
@@ -258,10 +268,28 @@ class EntityActor(nn.Module):
         )  # (B, M, 8)
         seen_teammates = self.teammate_encoder(teammate_features)
         velocity = in_frame(own[:, None, :2])[:, 0]
-        inputs = th.cat([velocity, distance, _pool(seen_obstacles, 1), _pool(seen_teammates, 1)], dim=-1)
+        inputs = th.cat(
+            [velocity, distance, _pool(seen_obstacles, 1), _pool(seen_teammates, 1), *self._nearest(teammate_features)],
+            dim=-1,
+        )
         local = th.tanh(self.head(inputs))  # (B, 2) in the goal's frame
         actions = (local[:, None] @ frame)[:, 0]  # back to the world's axes
         return actions / actions.norm(dim=-1, keepdim=True).clamp_min(1.0), log_alpha  # in the unit disc
+
+    def _nearest(self, teammate_features: th.Tensor) -> list[th.Tensor]:
+        """The features (B, M, 8) of the ``nearest_teammates`` nearest teammates (column 2 is the distance), nearest
+        first, each with a presence flag: [(B, k * 9)], or [] for k = 0."""
+        k = self.nearest_teammates
+        if k == 0:
+            return []
+        rows, n_teammates = teammate_features.shape[:2]
+        present = min(k, n_teammates)
+        order = teammate_features[..., 2].topk(present, dim=1, largest=False).indices  # (B, present)
+        nearest = teammate_features.gather(1, order[..., None].expand(-1, -1, teammate_features.shape[-1]))
+        slots = th.cat([nearest, nearest.new_ones(rows, present, 1)], dim=-1)  # (B, present, 9)
+        if present < k:
+            slots = th.cat([slots, slots.new_zeros(rows, k - present, NEAREST_COLUMNS)], dim=1)
+        return [slots.reshape(rows, -1)]
 
 
 class EntityPolicy(MADDPGPolicy):
@@ -272,6 +300,7 @@ class EntityPolicy(MADDPGPolicy):
         ``EntityLayout``); None: MUTAPP's for the observation size and ``n_agents`` (goals = teammates + 1)
     :param embed_dim: width of the entity encoders
     :param sinkhorn_iterations: normalisation rounds of the assignment
+    :param nearest_teammates: teammates the flight head reads one by one, nearest first (0: the pooled set only)
     Other arguments as :class:`MADDPGPolicy`; ``net_arch`` (or its ``"pi"``) sizes the actor's flight head.
     """
 
@@ -286,6 +315,7 @@ class EntityPolicy(MADDPGPolicy):
         entity_layout: list[int] | dict[str, int] | None = None,
         embed_dim: int = 64,
         sinkhorn_iterations: int = 10,
+        nearest_teammates: int = 0,
         **kwargs: Any,
     ) -> None:
         obs_dim = int(observation_space.shape[0]) if observation_space.shape else 0
@@ -299,11 +329,19 @@ class EntityPolicy(MADDPGPolicy):
             )
         self.embed_dim = embed_dim
         self.sinkhorn_iterations = sinkhorn_iterations
+        self.nearest_teammates = nearest_teammates
         super().__init__(observation_space, action_space, lr_schedule, n_agents, **kwargs)
 
     def make_actors(self, action_dim: int, actor_arch: list[int]) -> tuple[Any, Any]:
         def actor() -> EntityActor:
-            return EntityActor(self.entity_layout, action_dim, self.embed_dim, actor_arch, self.sinkhorn_iterations)
+            return EntityActor(
+                self.entity_layout,
+                action_dim,
+                self.embed_dim,
+                actor_arch,
+                self.sinkhorn_iterations,
+                nearest_teammates=self.nearest_teammates,
+            )
 
         return actor(), actor()
 
@@ -313,6 +351,7 @@ class EntityPolicy(MADDPGPolicy):
             entity_layout=dataclasses.asdict(self.entity_layout),
             embed_dim=self.embed_dim,
             sinkhorn_iterations=self.sinkhorn_iterations,
+            nearest_teammates=self.nearest_teammates,
         )
         return data
 

@@ -94,6 +94,14 @@ class AlgorithmOptions:
     share_critic: bool = option(
         True, "one critic trunk for all UAVs with a Q head per UAV, else one per UAV (maddpg/matd3)"
     )
+    sinkhorn_iterations: int | None = option(
+        None, "entity policy: Sinkhorn normalisation rounds of the learned assignment (None: the policy's own, 10)"
+    )
+    nearest_teammates: int | None = option(
+        None,
+        "entity policy: the nearest teammates its flight head reads one by one, besides the pooled set (None: the"
+        " policy's own, 0)",
+    )
     uav_penalty_head: float | None = option(
         None,
         "the critics fit the reward's UAV-UAV penalty r2 in a head of their own, on targets this many times r2, and"
@@ -114,6 +122,9 @@ class ImitationOptions:
     imitation_batch_size: int = option(256, "labelled observations per world (N, threats) in each imitation step")
     imitation_n_uavs: list[int] = option([3, 4, 5, 6, 7, 8, 9, 10], "the N of the imitation episodes")
     imitation_n_threats: list[int] = option([2, 4], "the threat counts of the imitation episodes")
+    imitation_near_weight: float = option(
+        1.0, "weight of the labels of a UAV with a teammate within 0.25 in the imitation loss (1: all labels alike)"
+    )
 
 
 @dataclass
@@ -189,6 +200,14 @@ class TrainConfig(RunOptions, ImitationOptions, AlgorithmOptions, FlightOptions,
                 raise ValueError(
                     "policy: the entity policy reads the env's own observations; set observation_encoding spec"
                 )
+        for name in ("sinkhorn_iterations", "nearest_teammates"):
+            value = getattr(self, name)
+            if value is not None and self.policy != "entity":
+                raise ValueError(f"{name}: an option of the entity policy, not of {self.policy}")
+            if value is not None and value < (1 if name == "sinkhorn_iterations" else 0):
+                raise ValueError(f"{name}: expected >= {1 if name == 'sinkhorn_iterations' else 0}, got {value}")
+        if not 0 < self.imitation_near_weight < math.inf:
+            raise ValueError(f"imitation_near_weight: expected a finite number > 0, got {self.imitation_near_weight}")
         if self.imitation_rounds and self.policy != "entity":
             raise ValueError("imitation_rounds: only the entity policy imitates (it flies every N of the teacher's)")
         for name in ("imitation_n_uavs", "imitation_n_threats"):

@@ -65,6 +65,15 @@ def policy_net_arch(config: TrainConfig) -> list[int] | dict[str, list[int]]:
     return {"pi": list(config.net_arch), "qf": list(config.critic_net_arch)}
 
 
+def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """The policy's keyword arguments: ``net_arch``, and the entity policy's options that the config sets."""
+    keywords: dict[str, Any] = {"net_arch": policy_net_arch(config)}
+    for name in ("sinkhorn_iterations", "nearest_teammates"):
+        if getattr(config, name) is not None:  # None: the policy's own default
+            keywords[name] = getattr(config, name)
+    return keywords
+
+
 def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
     """The keyword arguments of ``config.algo``'s constructor, every hyperparameter explicit."""
     common: dict[str, Any] = dict(
@@ -77,7 +86,7 @@ def algorithm_keywords(config: TrainConfig) -> dict[str, Any]:
         train_freq=(config.train_freq, "step"),
         gradient_steps=config.gradient_steps,
         action_noise=NormalActionNoise(np.zeros(2), config.exploration_noise * np.ones(2)),
-        policy_kwargs={"net_arch": policy_net_arch(config)},
+        policy_kwargs=policy_kwargs(config),
         verbose=config.verbose,
         seed=config.seed,
         device=config.device,

@@ -99,6 +99,7 @@ def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) ->
         batch_size=config.imitation_batch_size,
         n_uavs=tuple(config.imitation_n_uavs),
         n_threats=tuple(config.imitation_n_threats),
+        near_teammate_weight=config.imitation_near_weight,
     )
     env_kwargs = {key: value for key, value in config.env_kwargs.items() if key not in ("n_uavs", "n_threats")}
     log = functools.partial(print, flush=True) if config.verbose else _quiet
