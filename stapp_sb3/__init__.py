@@ -6,9 +6,9 @@ pay for torch and Stable-Baselines3.
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from stapp_sb3.lazy_imports import lazy_getattr
 from stapp_sb3.version import __version__
 
 if TYPE_CHECKING:
@@ -25,8 +25,4 @@ _LAZY = {
 __all__ = ["MADDPG", "MATD3", "__version__", "make_vec_env", "mutapp_v0"]
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module 'stapp_sb3' has no attribute {name!r}")
-    module = import_module(_LAZY[name])
-    return module if module.__name__.endswith(name) else getattr(module, name)
+__getattr__ = lazy_getattr(__name__, _LAZY)

@@ -142,8 +142,8 @@ def test_imitation_weighs_the_labels_of_a_uav_near_a_teammate():
 def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path, monkeypatch):
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.policy import EntityModelPolicy, load_policy
-    from stapp_sb3.pretrained import ship as ship_module
     from stapp_sb3.training import TrainConfig, train
+    from stapp_sb3.training import ship as ship_module
 
     config = TrainConfig(
         algo="matd3",

@@ -201,9 +201,9 @@ def test_a_model_for_another_world_is_refused():
 
 def test_ship_writes_the_model_and_its_manifest_entry(tmp_path, monkeypatch):
     from stapp_sb3.config import config_from_dict
-    from stapp_sb3.pretrained import ship as ship_module
     from stapp_sb3.safety import SafetyFilter
     from stapp_sb3.training import TrainConfig, train
+    from stapp_sb3.training import ship as ship_module
 
     config = config_from_dict(
         TrainConfig,

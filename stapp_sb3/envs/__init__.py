@@ -3,8 +3,9 @@ Names load on first use (PEP 562): importing a light submodule does not load Pet
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from stapp_sb3.lazy_imports import lazy_getattr
 
 if TYPE_CHECKING:
     from stapp_sb3.envs import mutapp_v0
@@ -51,8 +52,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module 'stapp_sb3.envs' has no attribute {name!r}")
-    module = import_module(_LAZY[name])
-    return module if module.__name__.endswith(name) else getattr(module, name)
+__getattr__ = lazy_getattr(__name__, _LAZY)

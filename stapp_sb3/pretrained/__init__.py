@@ -6,7 +6,7 @@ and the safety filter each flies with. ``ALIASES`` keeps the names of 0.2.1 load
 
 ``manifest.json`` records, for every ``<name>.zip``, the exact ``stapp train`` command, the seed, the algorithm,
 the wall time, the timesteps and the git revision of the training run, and the sha256 of the zip, checked before
-it is loaded. ``python -m stapp_sb3.pretrained.ship`` copies a run's model here and writes its entry.
+it is loaded. ``python -m stapp_sb3.training.ship`` copies a run's model here and writes its entry.
 """
 
 from __future__ import annotations

@@ -6,7 +6,9 @@
 - ``callbacks``: evaluation on fixed layouts, checkpoints, the wall-time limit, SIGTERM, the run record;
 - ``episodes``: the episode budget, the training TCR and the convergence rule;
 - ``checkpoints`` and ``run_folder``: what a run writes, and what ``--resume`` finds again;
-- ``run``: ``train``, one run from its config to its result.
+- ``run``: ``train``, one run from its config to its result;
+- ``ship``: a run's model copied into ``stapp_sb3/pretrained/`` as a named policy, with its manifest entry
+  (``python -m stapp_sb3.training.ship``).
 
 A run folder ``logs/{env}__{algo}__{seed}__{time}/`` holds ``config.yaml`` (the config used), ``hyperparameters.md``
 (the table logged at start), SB3's logs (``progress.csv``, tensorboard events; ``progress_until_{N}.csv`` the
@@ -22,8 +24,9 @@ The names below load on first use (PEP 562): ``stapp_sb3.training.config`` alone
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from stapp_sb3.lazy_imports import lazy_getattr
 
 if TYPE_CHECKING:
     from stapp_sb3.training.checkpoints import latest_checkpoint
@@ -53,7 +56,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module 'stapp_sb3.training' has no attribute {name!r}")
-    return getattr(import_module(_LAZY[name]), name)
+__getattr__ = lazy_getattr(__name__, _LAZY)

@@ -6,8 +6,9 @@ Names load on first use (PEP 562).
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from stapp_sb3.lazy_imports import lazy_getattr
 
 if TYPE_CHECKING:
     from stapp_sb3.tuning.objective import TrialObjective, trial_run_dir
@@ -74,7 +75,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module 'stapp_sb3.tuning' has no attribute {name!r}")
-    return getattr(import_module(_LAZY[name]), name)
+__getattr__ = lazy_getattr(__name__, _LAZY)

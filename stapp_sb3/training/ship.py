@@ -1,4 +1,4 @@
-"""Ship a training run's model as a named policy: ``python -m stapp_sb3.pretrained.ship RUN_DIR NAME``.
+"""Ship a training run's model as a named policy: ``python -m stapp_sb3.training.ship RUN_DIR NAME``.
 
 Copies ``RUN_DIR/best_model.zip`` (or ``--model``) to ``stapp_sb3/pretrained/NAME.zip`` and writes the manifest
 entry from the run folder: the ``stapp train`` command that reproduces it (the config's differences from the
