@@ -6,6 +6,12 @@ and on held-out layouts of the same distributions, flown exactly as shipped.
 Held-out layouts: ``--held-out`` random layouts per world from ``--seed`` (the env's own spawning, as the public sets
 were drawn; not the seeds of the public sets, nor of the imitation's episodes, which draw theirs from the training
 seed). Prints the table and writes it to ``--out``.
+
+``--policy ZIP`` flies a candidate (a run's ``final_model.zip``) in every world instead of the shipped models, and
+``--no-classical`` leaves the planner's rows out: to choose between candidates, on another ``--seed`` than the one
+the shipped table reports (30).
+
+    python benchmarks/joint_policy.py --policy RUN_DIR/final_model.zip --no-classical --held-out 500 --seed 31
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ def main() -> None:
     parser.add_argument("--worlds", nargs="+", default=list(TARGETS), choices=list(TARGETS))
     parser.add_argument("--out", type=Path, help="markdown file to write the table to")
     parser.add_argument("--torch-threads", type=int, default=1, help="as stapp evaluate's default")
+    parser.add_argument("--policy", help="a model zip flown in every world instead of the shipped joint models")
+    parser.add_argument("--no-classical", action="store_true", help="leave the classical planner's rows out")
     args = parser.parse_args()
     # The same threads as stapp evaluate: the sums of a matmul run in another order on other thread counts, and a
     # policy's trajectory can part from the same policy's a few rounding steps later.
@@ -47,11 +55,12 @@ def main() -> None:
     ]
     for world in args.worlds:
         public_set, joint, *limits = TARGETS[world]
+        joint = args.policy or joint
         public = load_scenarios(public_set)
         env_config = scenario_env_config(public)
         held_out = generate_scenarios(args.held_out, seed=args.seed, n_uavs=public.n_uavs, n_threats=public.n_threats)
         for layouts, label in ((public, f"{public_set} ({len(public)})"), (held_out, f"held out ({args.held_out})")):
-            for spec in (joint, "classical"):
+            for spec in (joint,) if args.no_classical else (joint, "classical"):
                 summary = evaluate(load_policy(spec, raw_env(**env_config)), layouts, env_config).summary
                 met = _targets_met(summary, limits) if spec == joint else "-"
                 ratio = "-" if summary["distance_ratio"] is None else f"{summary['distance_ratio']:.3f}"
@@ -62,7 +71,9 @@ def main() -> None:
                 print(lines[-1], flush=True)
     revisions = sorted({manifest().get(TARGETS[world][1], {}).get("git_revision", "?") for world in args.worlds})
     text = "\n".join(lines) + "\n"
-    if args.out:
+    if args.out and args.policy:
+        args.out.write_text(text)
+    elif args.out:
         args.out.write_text(
             f"Command: `python benchmarks/joint_policy.py --held-out {args.held_out} --seed {args.seed}` (torch on "
             f"{args.torch_threads} thread); models "
