@@ -46,7 +46,7 @@ class ImitationConfig:
     # target's centre (0.08): the student's errors then land in the margins, not in collisions or short of arrival.
     teacher_path_margin: float = 0.07
     teacher_threat_margin: float = 0.03
-    teacher_uav_separation: float = 0.16
+    teacher_uav_separation: float = 0.22
     teacher_arrival_radius: float = 0.03
 
     def __post_init__(self) -> None:
