@@ -8,6 +8,11 @@ replanned along the student's own trajectory). The student (``EntityActor``) is 
 squared error to the teacher's action (weighed ``near_teammate_weight`` times where the UAV has a teammate within
 ``near_teammate_distance``: there an error is a collision), plus ``assignment_weight`` times the negative
 log-likelihood its assignment row gives the teacher's target. In flight the student reads only its observation.
+
+With a ``state_dir``, every finished round writes the whole state there (``imitation_state.pt``: the actor, Adam's
+state, the labels, the random generator and the rounds' records; tensors and plain values, loaded with torch's
+``weights_only``, so the file runs no code) and the round's actor alone (``actor_round_{k}.pt``, for learning
+curves); ``imitate`` on a folder with a state goes on after its last round, as if it had not stopped.
 """
 
 from __future__ import annotations
@@ -15,11 +20,13 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch as th
 
+from stapp_sb3.atomic_write import atomic_path
 from stapp_sb3.envs.layout import ObservationLayout
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.maddpg.entity import EntityActor, EntityLayout, mutapp_layout
@@ -83,10 +90,13 @@ class _Labels:
         self.chunks.append((observations, actions, targets))
         self.tensors = None
 
-    def sample(self, batch_size: int, generator: np.random.Generator) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    def all(self) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         if self.tensors is None:
             self.tensors = tuple(th.as_tensor(np.concatenate(part)) for part in zip(*self.chunks))  # type: ignore[assignment]
-        observations, actions, targets = self.tensors  # type: ignore[misc]
+        return self.tensors  # type: ignore[return-value]
+
+    def sample(self, batch_size: int, generator: np.random.Generator) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        observations, actions, targets = self.all()
         rows = th.as_tensor(generator.integers(0, len(targets), batch_size))
         return observations[rows], actions[rows], targets[rows]
 
@@ -97,21 +107,26 @@ def imitate(
     env_kwargs: dict[str, Any],
     seed: int = 0,
     log: Callable[[str], None] = print,
+    state_dir: Path | None = None,
 ) -> list[dict[str, Any]]:
     """Fit ``actor`` to the classical planner by DAgger (module docstring); returns one record per round (student
-    TCR per N over the round's student episodes, loss, labels, seconds).
+    TCR per N over the round's student episodes, loss, labels, seconds since the start, over resumes).
 
     :param env_kwargs: the MUTAPP env's arguments other than the counts (sigma and max_steps do not change what the
         teacher does; target_speed does)
+    :param state_dir: where each round's state is written, and read back to go on after the last finished round
     """
     generator = np.random.default_rng(seed)
     optimizer = th.optim.Adam(actor.parameters(), lr=config.learning_rate)
     worlds = [(n, d) for n in config.n_uavs for d in config.n_threats]
     labels = {world: _Labels() for world in worlds}
     envs: dict[tuple[int, int], Any] = {}
-    history = []
-    start = time.perf_counter()
-    for round_index in range(config.rounds):
+    history: list[dict[str, Any]] = []
+    if state_dir is not None and (state_dir / STATE_FILE).exists():
+        history = _load_state(state_dir / STATE_FILE, actor, optimizer, labels, generator, config)
+        log(f"imitation: going on after round {len(history) - 1} of {state_dir / STATE_FILE}")
+    start = time.perf_counter() - (history[-1]["seconds"] if history else 0.0)
+    for round_index in range(len(history), config.rounds):
         beta = config.teacher_decay**round_index
         completed: dict[int, list[bool]] = {}
         for _ in range(config.episodes_per_round):
@@ -165,6 +180,8 @@ def imitate(
             "seconds": round(time.perf_counter() - start, 1),
         }
         history.append(record)
+        if state_dir is not None:
+            _save_state(state_dir, round_index, actor, optimizer, labels, generator, history, config)
         tcr = ", ".join(f"N={n}: {value:.2f}" for n, value in record["student_tcr"].items()) or "teacher only"
         nll_text = "-" if record["assignment_nll"] is None else f"{record['assignment_nll']:.3f}"
         log(
@@ -172,6 +189,71 @@ def imitate(
             f" {record['seconds']} s"
         )
     return history
+
+
+STATE_FILE = "imitation_state.pt"
+
+
+def _save_state(
+    state_dir: Path,
+    round_index: int,
+    actor: EntityActor,
+    optimizer: th.optim.Optimizer,
+    labels: dict[tuple[int, int], _Labels],
+    generator: np.random.Generator,
+    history: list[dict[str, Any]],
+    config: ImitationConfig,
+) -> None:
+    """The state after ``round_index`` (module docstring), each file written atomically."""
+    with atomic_path(state_dir / f"actor_round_{round_index}.pt") as temporary:
+        th.save(actor.state_dict(), temporary)
+    state = {
+        "config": dataclasses.asdict(config),
+        "actor": actor.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "labels": {
+            f"{n},{d}": list(world_labels.all()) for (n, d), world_labels in labels.items() if world_labels.chunks
+        },
+        "generator": generator.bit_generator.state,
+        "history": history,
+    }
+    with atomic_path(state_dir / STATE_FILE) as temporary:
+        th.save(state, temporary)
+
+
+def _load_state(
+    path: Path,
+    actor: EntityActor,
+    optimizer: th.optim.Optimizer,
+    labels: dict[tuple[int, int], _Labels],
+    generator: np.random.Generator,
+    config: ImitationConfig,
+) -> list[dict[str, Any]]:
+    """Restore the state of ``path`` into the arguments; its rounds' records. A state of other settings than
+    ``config`` (other than the number of rounds) is refused, naming the file and the settings."""
+    try:
+        state = th.load(path, weights_only=True)
+    except Exception as error:  # a torn or foreign file: say which
+        raise ValueError(f"{path}: not an imitation state ({error})") from None
+    saved = dict(state.get("config", {}))
+    current = dataclasses.asdict(config)
+    differing = sorted(key for key in current if key != "rounds" and _plain(saved.get(key)) != _plain(current[key]))
+    if differing:
+        raise ValueError(
+            f"{path}: written with other imitation settings ({', '.join(differing)}); remove it to start over"
+        )
+    actor.load_state_dict(state["actor"])
+    optimizer.load_state_dict(state["optimizer"])
+    for key, (observations, actions, targets) in state["labels"].items():
+        n, d = (int(part) for part in key.split(","))
+        labels[(n, d)].add(observations.numpy(), actions.numpy(), targets.numpy())
+    generator.bit_generator.state = state["generator"]
+    return list(state["history"])
+
+
+def _plain(value: Any) -> Any:
+    """Tuples as lists, as a saved config holds them."""
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _label_weights(observations: th.Tensor, layout: EntityLayout, config: ImitationConfig) -> th.Tensor:

@@ -3,6 +3,7 @@ imitation of the classical planner (DAgger) through ``stapp train``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -208,3 +209,59 @@ def test_a_saved_entity_model_flies_other_counts_than_it_was_saved_for(tmp_path)
     np.testing.assert_allclose(policy.act(rows), expected, atol=1e-6)
     layouts = generate_scenarios(2, seed=0, n_uavs=6, n_threats=4)
     assert evaluate(policy, layouts, {"n_uavs": 6, "n_threats": 4}).summary["episodes"] == 2
+
+
+def test_imitation_killed_after_a_round_goes_on_as_if_it_had_not_stopped(tmp_path):
+    def actor_and_config(rounds: int) -> tuple[EntityActor, ImitationConfig]:
+        th.manual_seed(0)
+        config = ImitationConfig(rounds=rounds, episodes_per_round=3, gradient_steps_per_round=4, n_uavs=(3,))
+        return EntityActor(EntityLayout(3, 2, 2), 2), config
+
+    actor, config = actor_and_config(2)
+    whole = imitate(actor, config, {}, seed=0, log=lambda message: None, state_dir=tmp_path / "whole")
+    stopped, first_config = actor_and_config(1)
+    imitate(stopped, first_config, {}, seed=0, log=lambda message: None, state_dir=tmp_path / "stopped")
+    assert sorted(path.name for path in (tmp_path / "stopped").iterdir()) == ["actor_round_0.pt", "imitation_state.pt"]
+    resumed, _ = actor_and_config(2)  # a new process: fresh weights, the state on disk
+    said: list[str] = []
+    history = imitate(resumed, config, {}, seed=0, log=said.append, state_dir=tmp_path / "stopped")
+    assert said[0].startswith("imitation: going on after round 0")
+    assert [record["labels"] for record in history] == [record["labels"] for record in whole]
+    for expected, got in zip(actor.state_dict().values(), resumed.state_dict().values()):
+        np.testing.assert_allclose(got, expected, atol=1e-6)
+    with pytest.raises(ValueError, match="imitation_state.pt: written with other imitation settings \\(batch_size\\)"):
+        imitate(resumed, dataclasses.replace(config, batch_size=8), {}, state_dir=tmp_path / "stopped")
+    (tmp_path / "torn").mkdir()
+    (tmp_path / "torn" / "imitation_state.pt").write_bytes(b"PK\x03\x04 torn")
+    with pytest.raises(ValueError, match="torn/imitation_state.pt: not an imitation state"):
+        imitate(resumed, config, {}, state_dir=tmp_path / "torn")
+
+
+def test_stapp_train_resumes_a_run_killed_while_it_imitated(tmp_path):
+    from stapp_sb3.training import TrainConfig, load_train_config, train
+
+    config = TrainConfig(
+        algo="matd3",
+        policy="entity",
+        observation_encoding="spec",
+        arrival_radius=0.0,
+        imitation_rounds=1,
+        imitation_episodes=3,
+        imitation_gradient_steps=4,
+        imitation_n_uavs=[3],
+        imitation_n_threats=[2],
+        total_timesteps=0,
+        eval_freq=0,
+        n_envs=1,
+        progress_bar=False,
+        verbose=0,
+    )
+    run_dir = tmp_path / "run"
+    train(config, run_dir)
+    for path in [*(run_dir / "checkpoints").iterdir(), run_dir / "final_model.zip"]:
+        path.unlink()  # as if killed after the imitation's first round, before its checkpoint
+    resumed = train(load_train_config(run_dir / "config.yaml", {"imitation_rounds": 2}), run_dir, resume=True)
+    imitation = json.loads((run_dir / "imitation.json").read_text())
+    assert [record["round"] for record in imitation["rounds"]] == [0, 1]
+    assert (run_dir / "imitation" / "actor_round_1.pt").is_file() and (run_dir / "final_model.zip").is_file()
+    assert not resumed.interrupted

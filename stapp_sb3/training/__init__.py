@@ -15,9 +15,10 @@ A run folder ``logs/{env}__{algo}__{seed}__{time}/`` holds ``config.yaml`` (the 
 logs of the segments before a resume at N), ``checkpoints/`` (``model_{N}_steps.zip`` every ``checkpoint_freq``
 timesteps, and ``replay_buffer_{N}_steps.pkl`` of the newest), ``episodes/`` (MCAP files of evaluation
 episodes, with ``mcap_every``), ``evaluations.json`` (every evaluation's metrics, timesteps and wall seconds),
-``best_model.zip`` (best evaluation TCR), ``final_model.zip`` and ``run_info.json`` (git revision, wall time of
-each segment between resumes). Every file but SB3's logs is written atomically (``stapp_sb3.atomic_write``): a
-kill leaves the previous version.
+``best_model.zip`` (best evaluation TCR), ``final_model.zip``, ``imitation.json`` and ``imitation/`` (with
+``imitation_rounds``: each round's record, the state to go on from and each round's actor) and ``run_info.json``
+(git revision, wall time of each segment between resumes). Every file but SB3's logs is written atomically
+(``stapp_sb3.atomic_write``): a kill leaves the previous version.
 
 The names below load on first use (PEP 562): ``stapp_sb3.training.config`` alone does not load torch.
 """

@@ -84,7 +84,8 @@ def resume_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorit
 def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) -> None:
     """DAgger from the classical planner into the entity actor (``stapp_sb3.imitation``), before any RL; its
     record per round in ``run_dir/imitation.json``, its seconds in ``run_info.json`` (``imitation_seconds``, and
-    counted in ``wall_seconds``). The target actor starts as the imitated one."""
+    counted in ``wall_seconds``), its state after each round in ``run_dir/imitation/`` (a killed run goes on from
+    there). The target actor starts as the imitated one."""
     from stapp_sb3.imitation import ImitationConfig, imitate
     from stapp_sb3.maddpg.entity import EntityPolicy
 
@@ -103,7 +104,7 @@ def imitate_teacher(model: BaseAlgorithm, config: TrainConfig, run_dir: Path) ->
     )
     env_kwargs = {key: value for key, value in config.env_kwargs.items() if key not in ("n_uavs", "n_threats")}
     log = functools.partial(print, flush=True) if config.verbose else _quiet
-    history = imitate(policy.actor, imitation, env_kwargs, config.seed, log)
+    history = imitate(policy.actor, imitation, env_kwargs, config.seed, log, run_dir / "imitation")
     policy.actor_target.load_state_dict(policy.actor.state_dict())
     write_json_atomic(run_dir / "imitation.json", {"config": dataclasses.asdict(imitation), "rounds": history})
     seconds = history[-1]["seconds"] if history else 0.0  # the run's wall time counts the imitation's
@@ -158,7 +159,10 @@ def train(
             shield=config.shield,
             **config.env_kwargs,
         )
-    model = resume_model(config, run_dir, env) if resume else start_model(config, run_dir, env)
+    # A run killed while imitating has no checkpoint yet: its model starts again, and the imitation goes on from its
+    # last finished round (imitate_teacher)
+    imitating = bool(config.imitation_rounds) and not (resume and any((run_dir / "checkpoints").glob("model_*.zip")))
+    model = resume_model(config, run_dir, env) if resume and not imitating else start_model(config, run_dir, env)
     model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
 
     evaluation = ScenarioEvalCallback(
@@ -180,8 +184,12 @@ def train(
         callbacks.append(WallTimeLimitCallback(config.time_limit))
     if config.episodes:
         callbacks.append(TrainingEpisodes(config.episodes, config.n_uavs, config.convergence_episodes))
-    if config.imitation_rounds and not resume:
-        imitate_teacher(model, config, run_dir)
+    if imitating:
+        try:
+            imitate_teacher(model, config, run_dir)
+        except KeyboardInterrupt:  # the rounds finished so far are in run_dir/imitation/
+            env.close()
+            return TrainResult(run_dir, model, evaluation.history, True, "SIGINT")
         started = CallbackList(callbacks)  # as learn() starts them, for the records of the imitated actor
         started.init_callback(model)
         started.on_training_start({}, {})
