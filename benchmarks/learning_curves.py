@@ -41,10 +41,21 @@ def run_folders(pattern: str) -> list[Path]:
 
 
 def evaluations(run_dir: Path) -> list[dict]:
-    """``evaluations.json``; for run folders older than it, the ``eval/*`` rows of ``progress.csv``, timed by the
-    next row SB3 dumped (``time/time_elapsed``)."""
+    """``evaluations.json``, after the imitation rounds' evaluations where ``benchmarks/imitation_curve.py`` wrote
+    them (the run's own then start where the imitation ended, in wall time and timesteps); for run folders older than
+    it, the ``eval/*`` rows of ``progress.csv``, timed by the next row SB3 dumped (``time/time_elapsed``)."""
     if (run_dir / "evaluations.json").exists():
-        return json.loads((run_dir / "evaluations.json").read_text())
+        history = json.loads((run_dir / "evaluations.json").read_text())
+        if not (run_dir / "imitation_evaluations.json").exists():
+            return history
+        rounds = json.loads((run_dir / "imitation_evaluations.json").read_text())
+        seconds, labels = rounds[-1]["wall_seconds"], rounds[-1]["timesteps"]
+        later = [
+            {**entry, "wall_seconds": seconds + entry["wall_seconds"], "timesteps": labels + entry["timesteps"]}
+            for entry in history
+            if entry["timesteps"] > 0  # at 0: the imitated actor, the last round's
+        ]
+        return rounds + later
     with open(run_dir / "progress.csv") as handle:
         rows = list(csv.DictReader(handle))
     history = []
