@@ -10,18 +10,27 @@ generated layouts (the filter's cost depends on how often a command meets a cons
 would flatter it). Interleaved repeats, medians.
 
     python benchmarks/decision_time.py
+
+``--entity`` prints the learned joint policy's instead (``joint-n3d2``, ``joint-n5d4``, ``joint-n10d4``, one file):
+its actor in torch as ``stapp evaluate`` flies it (``EntityActor.rows``) against the opt-in numpy actor
+(``stapp_sb3.maddpg.fast.NumpyEntityActor``), on the states of its own episodes, and the ratio of the two.
+
+    python benchmarks/decision_time.py --entity
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
 
 import numpy as np
+import torch as th
 
 from stapp_sb3 import MATD3, make_vec_env, mutapp_v0
 from stapp_sb3.envs.scenario import generate_scenarios
-from stapp_sb3.maddpg.fast import NumpyActor
+from stapp_sb3.maddpg.entity import mutapp_layout
+from stapp_sb3.maddpg.fast import NumpyActor, NumpyEntityActor
 from stapp_sb3.model_record import ModelRecord
 from stapp_sb3.planners import ClassicalPlanner
 from stapp_sb3.policy import ModelPolicy, load_policy
@@ -67,7 +76,56 @@ class Predict:
         return self.predict(observations, deterministic=True)[0]
 
 
+class EntityRows:
+    """An entity actor's ``rows`` (torch, or numpy) for the env's layout, as a policy."""
+
+    def __init__(self, rows, layout, torch_rows: bool) -> None:
+        self.rows, self.layout, self.torch_rows = rows, layout, torch_rows
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        if not self.torch_rows:
+            return self.rows(observations, self.layout)
+        with th.no_grad():
+            return self.rows(th.as_tensor(observations), self.layout).numpy()
+
+
+def entity_main() -> None:
+    print(f"{REPEATS} interleaved repeats over the states of 10 episodes, medians (us per step, all UAVs)")
+    print("| N | EntityActor.rows (torch, as stapp evaluate flies it) | NumpyEntityActor.rows | ratio |")
+    print("|---|---|---|---|")
+    for n_uavs in (3, 5, 10):
+        n_threats = 2 if n_uavs == 3 else 4
+        name = f"joint-n{n_uavs}d{n_threats}"
+        env = mutapp_v0.raw_env(n_uavs=n_uavs, n_threats=n_threats)
+        shipped = Recorder(load_policy(name, env))
+        for layout in generate_scenarios(10, 1, n_uavs, n_uavs, n_threats, 0.0).layouts:
+            run_episode(env, shipped, layout)
+        actor = shipped.policy.model.policy.actor
+        layout = mutapp_layout(shipped.states[0].shape[1], n_uavs)
+        policies = {
+            "torch": EntityRows(actor.rows, layout, torch_rows=True),
+            "numpy": EntityRows(NumpyEntityActor(actor).rows, layout, torch_rows=False),
+        }
+        times: dict[str, list[float]] = {key: [] for key in policies}
+        for _ in range(REPEATS):
+            for key, policy in policies.items():
+                times[key].append(per_call_us(policy, shipped.states))
+        torch_us, numpy_us = (statistics.median(times[key]) for key in policies)
+        print(
+            f"| {n_uavs} ({name}, {len(shipped.states)} states) | {torch_us:.0f} | {numpy_us:.0f} |"
+            f" {torch_us / numpy_us:.2f}x |"
+        )
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--entity", action="store_true", help="the learned joint policy's table instead")
+    if parser.parse_args().entity:
+        entity_main()
+        return
     print(f"{REPEATS} interleaved repeats over the states of 10 episodes, medians (us per step, all UAVs)")
     print(
         "| N | MATD3.predict (spec) | NumpyActor.predict (spec) | encoding + actor (ModelPolicy) |"

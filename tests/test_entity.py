@@ -265,3 +265,24 @@ def test_stapp_train_resumes_a_run_killed_while_it_imitated(tmp_path):
     assert [record["round"] for record in imitation["rounds"]] == [0, 1]
     assert (run_dir / "imitation" / "actor_round_1.pt").is_file() and (run_dir / "final_model.zip").is_file()
     assert not resumed.interrupted
+
+
+@pytest.mark.parametrize("nearest_teammates, sinkhorn_iterations", [(0, 10), (2, 30)])
+def test_the_numpy_entity_actor_decides_as_the_torch_actor(nearest_teammates, sinkhorn_iterations):
+    from stapp_sb3.maddpg.fast import NumpyEntityActor
+
+    th.manual_seed(0)
+    actor = EntityActor(LAYOUT, 2, nearest_teammates=nearest_teammates, sinkhorn_iterations=sinkhorn_iterations)
+    fast = NumpyEntityActor(actor)
+    for layout in (LAYOUT, EntityLayout(3, 2, 2), EntityLayout(2, 4, 0), EntityLayout(1, 0, 0), EntityLayout(10, 9, 4)):
+        observations = entity_rows(layout, 32, seed=layout.obs_dim)
+        with th.no_grad():
+            expected = actor.rows(observations, layout).numpy()
+        np.testing.assert_allclose(fast.rows(observations.numpy(), layout), expected, atol=1e-5)
+    with th.no_grad():
+        next(actor.head.parameters()).mul_(2.0)  # the numpy layers are views: training shows through
+        np.testing.assert_allclose(fast.rows(observations.numpy(), layout), actor.rows(observations, layout), atol=1e-5)
+    with pytest.raises(ValueError, match="reads 42 columns"):
+        fast.rows(np.zeros((2, 7), np.float32), EntityLayout(10, 9, 0))
+    with pytest.raises(ValueError, match="needs an EntityActor"):
+        NumpyEntityActor(th.nn.Linear(2, 2))
