@@ -140,31 +140,43 @@ def test_imitation_weighs_the_labels_of_a_uav_near_a_teammate():
         ImitationConfig(near_teammate_weight=0.0)
 
 
+def imitating_config(**overrides):
+    """A tiny ``stapp train`` run of the entity policy that imitates and learns no further."""
+    from stapp_sb3.training import TrainConfig
+
+    defaults = dict(
+        algo="matd3",
+        policy="entity",
+        observation_encoding="spec",
+        arrival_radius=0.0,
+        imitation_rounds=1,
+        imitation_episodes=3,
+        imitation_gradient_steps=4,
+        imitation_n_uavs=[3],
+        imitation_n_threats=[2],
+        total_timesteps=0,
+        n_envs=1,
+        progress_bar=False,
+        verbose=0,
+    )
+    return TrainConfig(**{**defaults, **overrides})
+
+
 def test_stapp_train_imitates_then_saves_evaluates_and_ships_for_any_n(tmp_path, monkeypatch):
     from stapp_sb3.envs.mutapp import raw_env
     from stapp_sb3.policy import EntityModelPolicy, load_policy
     from stapp_sb3.training import TrainConfig, train
     from stapp_sb3.training import ship as ship_module
 
-    config = TrainConfig(
-        algo="matd3",
-        policy="entity",
-        observation_encoding="spec",
-        arrival_radius=0.0,
-        imitation_rounds=1,
+    config = imitating_config(
         imitation_episodes=4,
         imitation_gradient_steps=5,
         imitation_n_uavs=[3, 4],
-        imitation_n_threats=[2],
         imitation_near_weight=5.0,
         sinkhorn_iterations=3,
         nearest_teammates=2,
-        total_timesteps=0,
         eval_episodes=3,
         eval_freq=1000,
-        n_envs=1,
-        progress_bar=False,
-        verbose=0,
     )
     result = train(config, tmp_path / "run")
     imitation = json.loads((tmp_path / "run" / "imitation.json").read_text())
@@ -238,24 +250,9 @@ def test_imitation_killed_after_a_round_goes_on_as_if_it_had_not_stopped(tmp_pat
 
 
 def test_stapp_train_resumes_a_run_killed_while_it_imitated(tmp_path):
-    from stapp_sb3.training import TrainConfig, load_train_config, train
+    from stapp_sb3.training import load_train_config, train
 
-    config = TrainConfig(
-        algo="matd3",
-        policy="entity",
-        observation_encoding="spec",
-        arrival_radius=0.0,
-        imitation_rounds=1,
-        imitation_episodes=3,
-        imitation_gradient_steps=4,
-        imitation_n_uavs=[3],
-        imitation_n_threats=[2],
-        total_timesteps=0,
-        eval_freq=0,
-        n_envs=1,
-        progress_bar=False,
-        verbose=0,
-    )
+    config = imitating_config(eval_freq=0)
     run_dir = tmp_path / "run"
     train(config, run_dir)
     for path in [*(run_dir / "checkpoints").iterdir(), run_dir / "final_model.zip"]:
