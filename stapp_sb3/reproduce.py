@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -429,21 +430,50 @@ def write_tables(
 
 
 def claims(experiment: str, results: list[dict[str, Any]], n_runs: int) -> list[str]:
-    """The paper's claims, each held or not on the finished runs (or not yet measured)."""
+    """The paper's claims, each held or not on the finished runs (or not yet measured). Table 1's are judged as the
+    paper measures (eq. 5): on the last 1,000 training episodes of each run (``curve``'s last point), and a
+    difference of means counts only beyond twice its standard error over the seeds."""
     if len(results) < n_runs:
         return [f"The paper's claims are judged once all {n_runs} runs have finished."]
 
-    def mean_tcr(key: str, value: float) -> float:
-        return float(np.mean([r["eval"]["tcr"] for r in results if r[key] == value]))
-
     if experiment == "table1":
-        by_sigma = {sigma: mean_tcr("sigma", sigma) for sigma in PAPER_TABLE1}
-        best = max(by_sigma, key=by_sigma.__getitem__)
-        return [
-            "Claims of the paper, on the evaluation TCR:",
-            f"- sigma = 0.1 is best: {'held' if best == 0.1 else f'did not hold (best: sigma = {best:g})'};",
-            f"- sigma = 0.3 is worse than 0.1: {'held' if by_sigma[0.3] < by_sigma[0.1] else 'did not hold'}.",
+
+        def final(sigma: float, key: str) -> np.ndarray:
+            return np.array([r["curve"][-1][key] if r["curve"] else np.nan for r in results if r["sigma"] == sigma])
+
+        def compare(key: str, low: float, high: float) -> tuple[float, float, bool]:
+            """(mean at ``low``, mean at ``high``, whether high - low exceeds twice its standard error)."""
+            a, b = final(low, key), final(high, key)
+            error = math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) if min(len(a), len(b)) > 1 else math.inf
+            return float(a.mean()), float(b.mean()), abs(b.mean() - a.mean()) > 2 * error
+
+        def verdict(held: bool, beyond_noise: bool) -> str:
+            return ("held" if held else "did not hold") + ("" if beyond_noise else ", within the seeds' spread")
+
+        tcr = {sigma: float(final(sigma, "tcr").mean()) for sigma in PAPER_TABLE1}
+        best = max(tcr, key=tcr.__getitem__)
+        runner_up = max((sigma for sigma in tcr if sigma != 0.1), key=tcr.__getitem__)
+        at_best = compare("tcr", runner_up, 0.1)
+        at_03 = compare("tcr", 0.3, 0.1)
+        lines = [
+            "Claims of the paper, judged as it measures (eq. 5: the last 1,000 training episodes of each run; a"
+            " difference counts beyond twice its standard error over the seeds):",
+            f"- sigma = 0.1 has the best TCR: {verdict(best == 0.1, at_best[2])} (sigma = 0.1: {tcr[0.1]:.1%}; best"
+            f" of the others, sigma = {runner_up:g}: {tcr[runner_up]:.1%});",
+            f"- sigma = 0.3 has a lower TCR than 0.1: {verdict(at_03[0] < at_03[1], at_03[2])} ({at_03[0]:.1%} against"
+            f" {at_03[1]:.1%});",
         ]
+        for key, name in (("cpbaa", "CPBAA"), ("cpbat", "CPBAT")):
+            means = [float(final(sigma, key).mean()) for sigma in PAPER_TABLE1]
+            falls = all(later < earlier for earlier, later in zip(means, means[1:]))
+            ends = compare(key, 0.0, 0.3)
+            lines.append(
+                f"- {name} falls as sigma grows (Fig. 7): {verdict(falls, ends[2])} ("
+                + ", ".join(f"{sigma:g}: {mean:.3%}" for sigma, mean in zip(PAPER_TABLE1, means))
+                + ");"
+            )
+        lines[-1] = lines[-1][:-1] + "."
+        return lines
     hours = {n: np.mean([r["wall_seconds"] for r in results if r["n_uavs"] == n]) for n in (3, 4, 5)}
     slower = hours[3] < hours[4] < hours[5]
     return [

@@ -124,3 +124,32 @@ def test_a_killed_run_is_claimed_again_and_resumed_from_its_checkpoint(tmp_path,
     assert any(message.startswith("n5d4_sigma0.1_seed0: resuming") for message in messages)
     assert sorted(r["key"] for r in results) == ["n3d2_sigma0.1_seed0", "n4d3_sigma0.1_seed0", "n5d4_sigma0.1_seed0"]
     assert all(r["episodes"] == 200 for r in results)
+
+
+def test_table1_claims_are_judged_on_training_episodes_with_the_seeds_spread():
+    from stapp_sb3.reproduce import claims
+
+    def results(tcr: dict[float, list[float]], cpbaa: dict[float, list[float]]) -> list[dict]:
+        return [
+            {"sigma": sigma, "curve": [{"tcr": value, "cpbaa": cpbaa[sigma][seed], "cpbat": 0.02}]}
+            for sigma, values in tcr.items()
+            for seed, value in enumerate(values)
+        ]
+
+    clear = results(
+        {0.0: [0.80, 0.81, 0.79], 0.1: [0.95, 0.96, 0.94], 0.2: [0.85, 0.86, 0.84], 0.3: [0.70, 0.71, 0.69]},
+        {0.0: [0.008, 0.0081, 0.0079], 0.1: [0.006] * 3, 0.2: [0.004, 0.0041, 0.0039], 0.3: [0.002, 0.0021, 0.0019]},
+    )
+    said = "\n".join(claims("table1", clear, 12))
+    assert "- sigma = 0.1 has the best TCR: held (sigma = 0.1: 95.0%; best of the others, sigma = 0.2: 85.0%)" in said
+    assert "- sigma = 0.3 has a lower TCR than 0.1: held (70.0% against 95.0%)" in said
+    assert "- CPBAA falls as sigma grows (Fig. 7): held (0: 0.800%" in said
+    assert "- CPBAT falls as sigma grows (Fig. 7): did not hold, within the seeds' spread" in said  # all equal
+    noisy = results(
+        {0.0: [0.95, 0.70, 0.80], 0.1: [0.90, 0.60, 0.75], 0.2: [0.8, 0.8, 0.8], 0.3: [0.8, 0.8, 0.8]},
+        {sigma: [0.005] * 3 for sigma in PAPER_TABLE1},
+    )
+    assert "best TCR: did not hold, within the seeds' spread (sigma = 0.1: 75.0%" in "\n".join(
+        claims("table1", noisy, 12)
+    )
+    assert claims("table1", clear[:5], 12) == ["The paper's claims are judged once all 12 runs have finished."]
