@@ -437,9 +437,14 @@ def claims(experiment: str, results: list[dict[str, Any]], n_runs: int) -> list[
         return [f"The paper's claims are judged once all {n_runs} runs have finished."]
 
     if experiment == "table1":
+        if any(not r["curve"] for r in results):
+            return [
+                "The paper's claims are judged on the last 1,000 training episodes of each run (eq. 5); runs of fewer"
+                " episodes have none, so they are not judged here."
+            ]
 
         def final(sigma: float, key: str) -> np.ndarray:
-            return np.array([r["curve"][-1][key] if r["curve"] else np.nan for r in results if r["sigma"] == sigma])
+            return np.array([r["curve"][-1][key] for r in results if r["sigma"] == sigma])
 
         def compare(key: str, low: float, high: float) -> tuple[float, float, bool]:
             """(mean at ``low``, mean at ``high``, whether high - low exceeds twice its standard error)."""

@@ -88,7 +88,8 @@ def test_a_study_runs_each_run_once_and_writes_its_tables(tmp_path):
     ):
         assert key in entry
     markdown = (out / "table1.md").read_text()
-    assert "4 of 4 runs finished" in markdown and "| 3 | classical:" in markdown and "sigma = 0.1 is best" in markdown
+    assert "4 of 4 runs finished" in markdown and "| 3 | classical:" in markdown
+    assert "runs of fewer episodes have none, so they are not judged here" in markdown  # 12 episodes a run
     assert f"{100 * PAPER_TABLE1[0.1][2]:.2f}%" in markdown and (out / "table1.png").stat().st_size > 0
 
 
