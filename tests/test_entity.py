@@ -262,6 +262,8 @@ def test_stapp_train_resumes_a_run_killed_while_it_imitated(tmp_path):
     assert [record["round"] for record in imitation["rounds"]] == [0, 1]
     assert (run_dir / "imitation" / "actor_round_1.pt").is_file() and (run_dir / "final_model.zip").is_file()
     assert not resumed.interrupted
+    info = json.loads((run_dir / "run_info.json").read_text())
+    assert "git_revision" in info and len(info["resumed_at_revisions"]) == 1  # the start's revision kept
 
 
 @pytest.mark.parametrize("nearest_teammates, sinkhorn_iterations", [(0, 10), (2, 30)])

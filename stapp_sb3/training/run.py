@@ -8,6 +8,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -119,14 +120,22 @@ def _quiet(message: str) -> None:
     pass
 
 
-def start_model(config: TrainConfig, run_dir: Path, env: VecEnv) -> BaseAlgorithm:
+def start_model(config: TrainConfig, run_dir: Path, env: VecEnv, resumed: bool = False) -> BaseAlgorithm:
+    """A new model of ``config``; ``resumed``: of a run killed while it imitated, whose record keeps the revision it
+    started at and adds this one to ``resumed_at_revisions``."""
     model = build_model(config, env)
     save_yaml(run_dir / "config.yaml", config)
     table = config_table(config)
     write_text_atomic(run_dir / "hyperparameters.md", table + "\n")
     if config.verbose:
         print(table)
-    write_run_info(run_dir / "run_info.json", {"git_revision": git_revision(), "stapp_sb3": __version__})
+    info: dict[str, Any]
+    if resumed:
+        earlier = read_run_info(run_dir / "run_info.json")
+        info = {"resumed_at_revisions": [*earlier.get("resumed_at_revisions", []), git_revision()]}
+    else:
+        info = {"git_revision": git_revision(), "stapp_sb3": __version__}
+    write_run_info(run_dir / "run_info.json", info)
     return model
 
 
@@ -162,7 +171,10 @@ def train(
     # A run killed while imitating has no checkpoint yet: its model starts again, and the imitation goes on from its
     # last finished round (imitate_teacher)
     imitating = bool(config.imitation_rounds) and not (resume and any((run_dir / "checkpoints").glob("model_*.zip")))
-    model = resume_model(config, run_dir, env) if resume and not imitating else start_model(config, run_dir, env)
+    if resume and not imitating:
+        model = resume_model(config, run_dir, env)
+    else:
+        model = start_model(config, run_dir, env, resumed=resume)
     model.set_logger(configure(str(run_dir), ["stdout", "csv", "tensorboard"] if config.verbose else ["csv"]))
 
     evaluation = ScenarioEvalCallback(
