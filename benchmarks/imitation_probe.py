@@ -23,11 +23,11 @@ import torch as th
 from stapp_sb3.envs.mutapp import raw_env
 from stapp_sb3.envs.scenario import generate_scenarios
 from stapp_sb3.evaluation import evaluate
-from stapp_sb3.imitation import ImitationConfig, _episode, _Labels, _layout
+from stapp_sb3.imitation import ImitationConfig, _episode, _label_weights, _Labels, _layout
 from stapp_sb3.maddpg.entity import EntityActor
 from stapp_sb3.planners.classical import ClassicalPlanner
 
-ROUNDS, EPISODES, STEPS, BATCH, NEAR = 8, 100, 2500, 256, 0.25
+ROUNDS, EPISODES, STEPS, BATCH = 8, 100, 2500, 256
 
 
 class Student:
@@ -59,7 +59,7 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)
     th.manual_seed(args.seed)
-    teacher_config, n_uavs, n_threats = ImitationConfig(), 5, 4
+    teacher_config, n_uavs, n_threats = ImitationConfig(near_teammate_weight=args.near_weight), 5, 4
     if args.teacher_uav_separation is not None:
         teacher_config.teacher_uav_separation = args.teacher_uav_separation
     layout = _layout((n_uavs, n_threats))
@@ -70,7 +70,6 @@ def main() -> None:
     generator = np.random.default_rng(args.seed)
     env = raw_env(n_uavs=n_uavs, n_threats=n_threats)
     labels = _Labels()
-    mates = slice(4 + 2 * n_uavs, 4 + 2 * n_uavs + 2 * (n_uavs - 1))
     started = time.perf_counter()
     for round_index in range(ROUNDS):
         teacher_flies_share = teacher_config.teacher_decay**round_index
@@ -89,8 +88,7 @@ def main() -> None:
         for _ in range(STEPS):
             observations, actions, targets = labels.sample(BATCH, generator)
             predicted, log_alpha = actor.decide(observations, layout)
-            nearest_mate = observations[:, mates].reshape(BATCH, -1, 2).norm(dim=-1).min(dim=1).values
-            weights = th.where(nearest_mate < NEAR, args.near_weight, 1.0)
+            weights = _label_weights(observations, layout, teacher_config)
             loss = (weights * (predicted - actions).square().sum(-1)).sum() / weights.sum()
             assigned = targets >= 0
             loss = (
