@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, TypeVar
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
@@ -38,6 +39,7 @@ from stapp_sb3.maddpg.policies import MADDPGPolicy
 OWN_COLUMNS = 4  # velocity (2), position (2)
 ENTITY_COLUMNS = 2  # a position relative to the agent
 ACTION_COLUMNS = 2  # a velocity command in the observation's axes
+Rows = TypeVar("Rows", th.Tensor, np.ndarray)  # observation rows in torch or numpy
 DETOUR_WIDTH = 16  # encoding of one obstacle's clearance from a segment (the assignment's costs)
 NEAREST_COLUMNS = 9  # one of the nearest teammates for the flight head: its 8 features and a presence flag
 
@@ -81,8 +83,9 @@ class EntityLayout:
             return cls(*value)
         raise ValueError(f"entity_layout: expected [n_goals, n_teammates, n_obstacles(, n_ignored)], got {value!r}")
 
-    def split(self, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """(rows, obs_dim) -> own (rows, 4), goals (rows, G, 2), teammates (rows, M, 2), obstacles (rows, O, 2)."""
+    def split(self, observations: Rows) -> tuple[Rows, Rows, Rows, Rows]:
+        """(rows, obs_dim) -> own (rows, 4), goals (rows, G, 2), teammates (rows, M, 2), obstacles (rows, O, 2);
+        views of a torch tensor or a numpy array alike."""
         rows = observations.shape[0]
         bounds = [OWN_COLUMNS]
         for count in (self.n_goals, self.n_teammates, self.n_obstacles):

@@ -182,11 +182,7 @@ class NumpyEntityActor:
                 f"{layout.obs_dim} columns"
             )
         rows = observations.shape[0]
-        own = observations[:, :4]
-        bounds = np.cumsum([4, 2 * layout.n_goals, 2 * layout.n_teammates, 2 * layout.n_obstacles])
-        goals, teammates, obstacles = (
-            observations[:, start:stop].reshape(rows, -1, 2) for start, stop in zip(bounds, bounds[1:])
-        )
+        own, goals, teammates, obstacles = layout.split(observations)  # slicing and reshapes: numpy's too
         n_goals = goals.shape[1]
         agents = np.concatenate([np.zeros((rows, 1, 2), np.float32), teammates], axis=1)  # (B, U, 2)
         n_agents = agents.shape[1]
