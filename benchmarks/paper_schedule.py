@@ -40,7 +40,7 @@ def main() -> None:
             "total_timesteps": args.env_steps * n_uavs,
             "eval_freq": args.eval_every * n_uavs,
             "eval_episodes": 100,
-            "checkpoint_freq": 50_000 * n_uavs,  # Algorithm 4 takes hours: a stop loses at most 50k env steps
+            "checkpoint_freq": 10_000 * n_uavs,  # Algorithm 4 takes hours: a stop loses at most 10k env steps
         }
         config = run.config(0, Path(args.work_dir), overrides)
         resume = any((run_dir / "checkpoints").glob("model_*_steps.zip"))
