@@ -11,9 +11,10 @@ would flatter it). Interleaved repeats, medians.
 
     python benchmarks/decision_time.py
 
-``--entity`` prints the learned joint policy's instead (``joint-n3d2``, ``joint-n5d4``, ``joint-n10d4``, one file):
-its actor in torch as ``stapp evaluate`` flies it (``EntityActor.rows``) against the opt-in numpy actor
-(``stapp_sb3.maddpg.fast.NumpyEntityActor``), on the states of its own episodes, and the ratio of the two.
+``--entity`` prints the learned joint policies' instead (``joint-n3d2``, ``joint-n5d4``, ``joint-n10d4``):
+its actor in torch (``EntityActor.rows``) against the numpy actor (``stapp_sb3.maddpg.fast.NumpyEntityActor``), and
+the whole decision as ``stapp evaluate`` flies it (``EntityModelPolicy``, through the numpy actor), on the states of
+its own episodes.
 
     python benchmarks/decision_time.py --entity
 """
@@ -94,8 +95,8 @@ class EntityRows:
 
 def entity_main() -> None:
     print(f"{REPEATS} interleaved repeats over the states of 10 episodes, medians (us per step, all UAVs)")
-    print("| N | EntityActor.rows (torch, as stapp evaluate flies it) | NumpyEntityActor.rows | ratio |")
-    print("|---|---|---|---|")
+    print("| N | EntityActor.rows (torch) | NumpyEntityActor.rows | ratio | stapp evaluate's decision |")
+    print("|---|---|---|---|---|")
     for n_uavs in (3, 5, 10):
         n_threats = 2 if n_uavs == 3 else 4
         name = f"joint-n{n_uavs}d{n_threats}"
@@ -108,15 +109,16 @@ def entity_main() -> None:
         policies = {
             "torch": EntityRows(actor.rows, layout, torch_rows=True),
             "numpy": EntityRows(NumpyEntityActor(actor).rows, layout, torch_rows=False),
+            "evaluate": shipped.policy,
         }
         times: dict[str, list[float]] = {key: [] for key in policies}
         for _ in range(REPEATS):
             for key, policy in policies.items():
                 times[key].append(per_call_us(policy, shipped.states))
-        torch_us, numpy_us = (statistics.median(times[key]) for key in policies)
+        torch_us, numpy_us, evaluate_us = (statistics.median(times[key]) for key in policies)
         print(
             f"| {n_uavs} ({name}, {len(shipped.states)} states) | {torch_us:.0f} | {numpy_us:.0f} |"
-            f" {torch_us / numpy_us:.2f}x |"
+            f" {torch_us / numpy_us:.2f}x | {evaluate_us:.0f} |"
         )
 
 

@@ -117,21 +117,32 @@ def _fastest_predict(model: Any) -> Any:
 
 
 class EntityModelPolicy(ModelPolicy):
-    """A model of the entity policy (``stapp_sb3.maddpg.entity``) flying a world of other counts than it was saved
-    for: its actor reads the env's entity layout (its weights do not depend on the counts)."""
+    """A model of the entity policy (``stapp_sb3.maddpg.entity``) flying any counts: its actor reads the env's
+    entity layout (its weights do not depend on the counts). On the CPU it decides through
+    ``stapp_sb3.maddpg.fast.NumpyEntityActor`` (the same actions, to float32 rounding; tested to agree)."""
 
     def __init__(self, model: Any, name: str, layout: Any) -> None:
         super().__init__(model, name)
         self.layout = layout
+        policy = model.policy
+        if policy.device.type == "cpu":
+            from stapp_sb3.maddpg.fast import NumpyEntityActor
 
-    def act(self, observations: np.ndarray) -> np.ndarray:
+            self.rows = NumpyEntityActor(policy.actor).rows
+        else:
+            self.rows = self._torch_rows
+
+    def _torch_rows(self, observations: np.ndarray, layout: Any) -> np.ndarray:
         import torch as th
 
         policy = self.model.policy
         with th.no_grad():
             rows = th.as_tensor(np.asarray(observations, dtype=np.float32), device=policy.device)
-            actions = policy.actor.rows(rows, self.layout).cpu().numpy()
-        return policy.unscale_action(actions) if getattr(self.model, "_rescale_actions", False) else actions
+            return policy.actor.rows(rows, layout).cpu().numpy()
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        actions = self.rows(observations, self.layout)
+        return self.model.policy.unscale_action(actions) if getattr(self.model, "_rescale_actions", False) else actions
 
 
 def flight_of(policy: Any) -> dict[str, Any]:
@@ -234,7 +245,7 @@ def model_policy(model: Any, spec: str, env: Any, arrival_radius: float | None =
         env_shape = env.observation_space(env.possible_agents[0]).shape
     else:
         env_shape = policy.encoding.observation_space.shape
-    if policy.encoding is None and model_shape != env_shape and _is_entity_model(model):
+    if policy.encoding is None and _is_entity_model(model):
         from stapp_sb3.maddpg.entity import mutapp_layout
 
         return model_policy_behind_filter(

@@ -223,6 +223,20 @@ def test_a_saved_entity_model_flies_other_counts_than_it_was_saved_for(tmp_path)
     assert evaluate(policy, layouts, {"n_uavs": 6, "n_threats": 4}).summary["episodes"] == 2
 
 
+def test_a_saved_entity_model_at_its_own_counts_flies_as_its_predict(tmp_path):
+    from stapp_sb3.envs.mutapp import raw_env
+    from stapp_sb3.policy import EntityModelPolicy, load_policy
+
+    model = MATD3("EntityPolicy", make_vec_env(1, 0, 0, n_uavs=3, observation_encoding="spec"), buffer_size=10)
+    model.save(tmp_path / "entity.zip")
+    env = raw_env(n_uavs=3)
+    policy = load_policy(str(tmp_path / "entity.zip"), env)
+    assert isinstance(policy, EntityModelPolicy)  # the numpy actor on the CPU, whatever the counts
+    observations, _ = env.reset(seed=1)
+    rows = np.stack([observations[agent] for agent in env.possible_agents])
+    np.testing.assert_allclose(policy.act(rows), model.predict(rows, deterministic=True)[0], atol=1e-6)
+
+
 def test_imitation_killed_after_a_round_goes_on_as_if_it_had_not_stopped(tmp_path):
     def actor_and_config(rounds: int) -> tuple[EntityActor, ImitationConfig]:
         th.manual_seed(0)

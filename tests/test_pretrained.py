@@ -28,11 +28,11 @@ EXPECTED = {
     "matd3-assign-n3d2-moving": ("public-n3d2-moving.json", 0.99, 0.0020, 0.0090, None),
     "matd3-assign-n5d4": ("public-n5d4.json", 0.96, 0.0020, 0.0030, 1.25),
     "td3-assign-n5d4": ("public-n5d4.json", 0.95, 0.0020, 0.0030, 1.25),
-    # The learned joint policy (one model, three names): what it measured at shipping, not yet issue #30's targets
-    # (docs/results/joint.md); evaluation is deterministic, so these guard against a change in how it flies.
+    # The learned joint policies (joint-n5d4 and joint-n10d4 one model): what they measured at shipping, not yet issue
+    # #30's targets (docs/results/joint.md); evaluation is deterministic, so these guard against a change in flight.
     "joint-n3d2": ("public-n3d2.json", 0.99, 0.0018, 0.0024, 1.19),
-    "joint-n5d4": ("public-n5d4.json", 0.96, 0.0161, 0.0035, 1.28),
-    "joint-n10d4": ("public-n10d4.json", 0.90, 0.0311, 0.0013, 1.49),
+    "joint-n5d4": ("public-n5d4.json", 0.98, 0.0046, 0.0098, 1.23),
+    "joint-n10d4": ("public-n10d4.json", 0.89, 0.0079, 0.0016, 1.44),
 }
 
 

@@ -15,8 +15,9 @@ reason: one decision is some two hundred operations on arrays of a few hundred n
 
     actions = NumpyEntityActor(model.policy.actor).rows(rows, layout)  # as actor.rows(th.as_tensor(rows), layout)
 
-The default ``MADDPG.predict`` stays SB3's torch path; ``docs/benchmarks.md`` ("Decision time of learned policies")
-times both.
+The default ``MADDPG.predict`` stays SB3's torch path; ``stapp_sb3.policy`` (``stapp evaluate``, ``record``,
+``load_policy``) flies MLP actors through ``NumpyActor`` and entity actors through ``NumpyEntityActor`` on the CPU.
+``docs/benchmarks.md`` ("Decision time of learned policies", "The learned joint policy's decision") times both.
 """
 
 from __future__ import annotations
