@@ -55,7 +55,8 @@ def main() -> None:
             }
             for entry in history
         ]
-        write_json_atomic(Path(args.out), {"command": "python benchmarks/paper_schedule.py", **results})
+    # once both ran (a run stopped by Ctrl-C returns early: its part so far), so a kill leaves the file as it was
+    write_json_atomic(Path(args.out), {"command": "python benchmarks/paper_schedule.py", **results})
     print("| env steps | " + " | ".join(f"{name} TCR | {name} wall s" for name in results) + " |")
     for rows in zip(*results.values()):
         cells = " | ".join(f"{row['tcr']:.3f} | {row['wall_seconds']:.0f}" for row in rows)
