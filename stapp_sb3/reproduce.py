@@ -149,7 +149,7 @@ def train_run(
         progress(f"{run.key}: training ended before, evaluating {final}")
         model: Any = MADDPG.load(final, device="cpu")
     else:
-        resume = any((run_dir / "checkpoints").glob("model_*_steps.zip"))
+        resume = _started(work_dir, run)
         progress(f"{run.key}: {'resuming' if resume else 'training'} in {run_dir}")
         if resume:
             config = resume_config(run_dir, {"episodes": episodes})
@@ -180,6 +180,11 @@ def train_run(
         "git_revision": info.get("git_revision"),
         "overrides": dict(overrides or {}),
     }
+
+
+def _started(work_dir: Path, run: PaperRun) -> bool:
+    """Whether ``run`` has a checkpoint to resume from (it was interrupted)."""
+    return any((work_dir / "runs" / run.key / "checkpoints").glob("model_*_steps.zip"))
 
 
 def eval_config(n_uavs: int, sigma: float, episodes: int) -> TrainConfig:
@@ -261,7 +266,7 @@ def run_study(
                 break
             objective = _Objective(study, runs, out_dir, episodes, work_dir, progress, overrides)
             study.optimize(objective, n_trials=1)
-            done += 1
+            done += objective.finished
     finally:
         eval_episodes = int((overrides or {}).get("eval_episodes", EVAL_EPISODES))
         write_tables(experiment, out_dir, runs, progress, eval_episodes)
@@ -269,14 +274,20 @@ def run_study(
 
 
 def _run_of(trial: Any) -> PaperRun | None:
-    """The run a trial holds: its parameters, or (still waiting) the run it was enqueued with."""
-    values = trial.params or trial.user_attrs.get("run")
+    """The run a trial holds: its parameters, or (still waiting) the run it was enqueued with (``enqueue_trial``
+    keeps those in the ``fixed_params`` system attribute; a retry has only that)."""
+    values = trial.params or trial.user_attrs.get("run") or trial.system_attrs.get("fixed_params")
     return PaperRun(**values) if values else None
 
 
 @dataclasses.dataclass
 class _Objective:
-    """One trial: claim the run it holds, train it (or take its result file), return its training TCR."""
+    """One trial: claim the run it holds, train it (or take its result file), return its training TCR.
+
+    An interrupted run goes first: a trial that pops a run never started while an interrupted one (a checkpoint,
+    its trial failed and enqueued again behind the others) waits is pruned and its run enqueued again, behind it.
+    Otherwise one worker stopped every few hours would start a new run each time and finish none.
+    """
 
     study: Any
     runs: Sequence[PaperRun]
@@ -285,6 +296,7 @@ class _Objective:
     work_dir: Path
     progress: Callable[[str], None]
     overrides: dict[str, Any] | None
+    finished: bool = False  # the trial ended with its run's result (not pruned)
 
     def __call__(self, trial: Any) -> float:
         import optuna
@@ -301,35 +313,51 @@ class _Objective:
         running = self.study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
         if any(other.number != trial.number and _run_of(other) == run for other in running):
             raise optuna.TrialPruned(f"{run.key} is claimed by another worker")  # two workers enqueued it at once
-        trial.set_user_attr("worker", worker_identity())
         path = result_path(self.out_dir, run)
+        if not path.exists() and not _started(self.work_dir, run):
+            waiting = self.study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
+            interrupted = [other for other in map(_run_of, waiting) if other and _started(self.work_dir, other)]
+            if interrupted:
+                self.study.enqueue_trial(dataclasses.asdict(run), user_attrs={"run": dataclasses.asdict(run)})
+                raise optuna.TrialPruned(f"{run.key} waits behind the interrupted {interrupted[0].key}")
+        trial.set_user_attr("worker", worker_identity())
         if not path.exists():  # the other study (both have N = 3 at sigma 0.1) may have run it
             write_json_atomic(path, train_run(run, self.episodes, self.work_dir, self.progress, self.overrides))
             self.progress(f"{run.key}: result in {path}")
         result = json.loads(path.read_text())
+        self.finished = True
         return float(result["train_tcr"] or 0.0)  # NaN would fail the trial, and the run be claimed again
 
 
 # --- tables and figures ------------------------------------------------------------------------------------------
 
-# The shipped policies and what they fly with (stapp evaluate --list); all but the planner learned on 20 minutes.
+# The shipped policies and what they fly with (stapp evaluate --list; their training in the manifest).
 REFERENCE_POLICIES = {
     "classical": "classical planner (Hungarian assignment over shortest paths, replanned every step)",
     "matd3-assign-n3d2": "MATD3 on the assignment encoding, with the arrival hold and the safety filter",
     "matd3-assign-n5d4": "MATD3 on the assignment encoding, with the arrival hold and the safety filter",
     "td3-assign-n5d4": "parameter-shared TD3 on the assignment encoding, with the arrival hold and the safety filter",
+    "joint-n3d2": "the learned joint policy (entity policy imitating the planner), the env's own observations alone",
+    "joint-n5d4": "the learned joint policy (entity policy imitating the planner), the env's own observations alone",
 }
 
 
 def reference_rows(out_dir: Path, n_uavs: int, episodes: int) -> dict[str, dict[str, Any] | None]:
     """The project's own methods and the classical planner on the same evaluation layouts (cached in
-    ``out_dir/runs/reference-n<N>-<episodes>.json``: the metrics do not depend on sigma); None where a policy cannot
-    fly N."""
+    ``out_dir/runs/reference-n<N>-<episodes>.json``, with each shipped file's sha256: the metrics do not depend on
+    sigma, and a name shipped anew is flown again); None where a policy cannot fly N."""
     from stapp_sb3.policy import load_policy
+    from stapp_sb3.pretrained import manifest
 
     path = out_dir / "runs" / f"reference-n{n_uavs}-{episodes}.json"
     cached = json.loads(path.read_text()) if path.exists() else {}
     cached = {ALIASES.get(spec, spec): row for spec, row in cached.items()}  # caches written under the old names
+    shipped = {spec: manifest().get(spec, {}).get("sha256") for spec in REFERENCE_POLICIES}
+    cached = {
+        spec: row
+        for spec, row in cached.items()
+        if spec in shipped and (row or {}).get("sha256", shipped[spec]) == shipped[spec]  # rows before sha256: kept
+    }
     if set(cached) != set(REFERENCE_POLICIES):
         evaluation = eval_config(n_uavs, 0.1, episodes)
         env_kwargs: dict[str, Any] = dict(evaluation.env_kwargs, action_noise=0.0)
@@ -343,7 +371,8 @@ def reference_rows(out_dir: Path, n_uavs: int, episodes: int) -> dict[str, dict[
                 cached[spec] = None
                 continue
             summary = evaluate(policy, layouts, env_kwargs).summary
-            cached[spec] = {key: summary[key] for key in ("tcr", "cpbaa", "cpbat", "distance_ratio")}
+            row = {key: summary[key] for key in ("tcr", "cpbaa", "cpbat", "distance_ratio")}
+            cached[spec] = {**row, "sha256": shipped[spec]}
         write_json_atomic(path, cached)
     return cached
 

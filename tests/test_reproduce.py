@@ -93,6 +93,25 @@ def test_a_study_runs_each_run_once_and_writes_its_tables(tmp_path):
     assert f"{100 * PAPER_TABLE1[0.1][2]:.2f}%" in markdown and (out / "table1.png").stat().st_size > 0
 
 
+def test_an_interrupted_run_is_trained_before_the_runs_never_started(tmp_path):
+    from stapp_sb3.reproduce import PaperRun
+    from stapp_sb3.training import train
+
+    out, work = tmp_path / "out", tmp_path / "work"
+    last = PaperRun(3, 0.1, 0)  # the scaling study's last run, with a checkpoint
+    train(last.config(12, work, {**TINY, "checkpoint_freq": 40}), work / "runs" / last.key)
+    messages: list[str] = []
+    results = run_study(
+        "scaling", out, seeds=1, episodes=12, work_dir=work, max_runs=1, overrides=TINY, progress=messages.append
+    )
+    assert [r["key"] for r in results] == [last.key]
+    assert (
+        messages[0] == f"{last.key}: training ended before, evaluating {work / 'runs' / last.key / 'final_model.zip'}"
+    )
+    results = run_study("scaling", out, seeds=1, episodes=12, work_dir=work, overrides=TINY, resume=True, progress=str)
+    assert sorted(r["key"] for r in results) == ["n3d2_sigma0.1_seed0", "n4d3_sigma0.1_seed0", "n5d4_sigma0.1_seed0"]
+
+
 WORKER = """
 import sys
 from pathlib import Path
@@ -121,8 +140,8 @@ def test_a_killed_run_is_claimed_again_and_resumed_from_its_checkpoint(tmp_path,
     results = run_study(
         "scaling", out, seeds=1, episodes=200, work_dir=work, overrides=TINY, resume=True, progress=messages.append
     )
-    # the killed run's trial failed and went back in the queue, behind the runs never started
-    assert any(message.startswith("n5d4_sigma0.1_seed0: resuming") for message in messages)
+    # the killed run's trial failed and went back in the queue, behind the runs never started; it resumes first
+    assert messages[0].startswith("n5d4_sigma0.1_seed0: resuming"), messages
     assert sorted(r["key"] for r in results) == ["n3d2_sigma0.1_seed0", "n4d3_sigma0.1_seed0", "n5d4_sigma0.1_seed0"]
     assert all(r["episodes"] == 200 for r in results)
 
