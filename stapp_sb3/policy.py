@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Callable
 from importlib import import_module
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -125,6 +126,7 @@ class EntityModelPolicy(ModelPolicy):
         super().__init__(model, name)
         self.layout = layout
         policy = model.policy
+        self.rows: Callable[[np.ndarray, Any], np.ndarray]  # actions for observation rows laid out as the layout
         if policy.device.type == "cpu":
             from stapp_sb3.maddpg.fast import NumpyEntityActor
 
