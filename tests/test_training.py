@@ -96,6 +96,17 @@ def test_a_model_trained_behind_the_shield_flies_behind_it(tmp_path):
     assert result.eval_history and all(entry["cpbat"] == 0 for entry in result.eval_history)
 
 
+def test_a_resumed_run_s_time_limit_counts_its_earlier_segments(tmp_path):
+    first = train(tiny_config(tmp_path, total_timesteps=300, eval_freq=0))
+    info_path = first.run_dir / "run_info.json"
+    info = json.loads(info_path.read_text())
+    info_path.write_text(json.dumps({**info, "wall_seconds": 100.0}))  # as if its first segment had trained 100 s
+    spent = train(resume_config(first.run_dir, {"total_timesteps": 600, "time_limit": 60.0}), first.run_dir, True)
+    assert spent.model.num_timesteps <= 300 + 2 * 3  # out of time at its first step: one vector step, 2 x 3 rows
+    more = train(resume_config(first.run_dir, {"total_timesteps": 600, "time_limit": 1000.0}), first.run_dir, True)
+    assert more.model.num_timesteps >= 600
+
+
 def test_a_config_of_an_earlier_version_loads_with_its_retired_keys_at_their_inert_values(tmp_path):
     """A paper run's config.yaml written before the options were retired resumes as the same run; at another value
     a retired key is refused, since the run would not be the one recorded."""

@@ -162,15 +162,18 @@ class CheckpointEveryCallback(BaseCallback):
 
 
 class WallTimeLimitCallback(BaseCallback):
-    """Stops ``learn`` once ``seconds`` of wall time have passed since this callback started."""
+    """Stops ``learn`` once the run has trained ``seconds`` of wall time: the wall time its earlier segments spent
+    (``run_info``'s ``wall_seconds``, for a resumed run) counts, so a run killed and resumed keeps its budget."""
 
-    def __init__(self, seconds: float) -> None:
+    def __init__(self, seconds: float, run_info: Path | None = None) -> None:
         super().__init__()
         self.seconds = seconds
+        self.run_info = run_info
         self._deadline = 0.0
 
     def _on_training_start(self) -> None:
-        self._deadline = time.monotonic() + self.seconds
+        spent = float(read_run_info(self.run_info).get("wall_seconds", 0.0)) if self.run_info else 0.0
+        self._deadline = time.monotonic() + self.seconds - spent
 
     def _on_step(self) -> bool:
         return time.monotonic() < self._deadline

@@ -157,7 +157,9 @@ class RunOptions:
     mcap_episodes: int = option(3, "evaluation episodes per MCAP file")
     checkpoint_freq: int = option(200_000, "timesteps between checkpoints (0: only at the end)")
     save_replay_buffer: bool = option(True, "keep the latest replay buffer with the checkpoints (for --resume)")
-    time_limit: float | None = option(None, "stop training after this many seconds of wall time")
+    time_limit: float | None = option(
+        None, "stop training after this many seconds of wall time (a resumed run's earlier segments count)"
+    )
     log_dir: str = option("logs", "folder of run folders")
     progress_bar: bool = option(True, "SB3's progress bar")
     verbose: int = option(1, "SB3 verbosity")

@@ -192,8 +192,8 @@ def train(
     sigterm = SigtermStop()
     run_info = RunInfoCallback(run_dir, RUN_INFO_EVERY)
     callbacks: list[BaseCallback] = [sigterm, run_info, evaluation, checkpoints, *(extra_callbacks or [])]
-    if config.time_limit is not None:
-        callbacks.append(WallTimeLimitCallback(config.time_limit))
+    if config.time_limit is not None:  # of the whole run: a resumed one has what its earlier segments left
+        callbacks.append(WallTimeLimitCallback(config.time_limit, run_dir / "run_info.json" if resume else None))
     if config.episodes:
         callbacks.append(TrainingEpisodes(config.episodes, config.n_uavs, config.convergence_episodes))
     if imitating:
